@@ -17,9 +17,28 @@ import math
 import numpy as np
 from numba import njit
 
-from railwind.physics.dofs import C0, N_DOF, T0
+from railwind.physics.dofs import (
+    BPHI,
+    BPSI,
+    BTHETA,
+    BY,
+    BZ,
+    C0,
+    N_DOF,
+    T0,
+    W0,
+    WHEELSET_AXLE_SIGN,
+    WHEELSET_BOGIE,
+    WHEELSET_BOGIE_SIGN,
+    WPHI,
+    WPSI,
+    WY,
+    WZ,
+)
 from railwind.physics.irregularities import hermite_eval
 from railwind.physics.params import (
+    CONTACT_CODE,
+    CREEP_CODE,
     P_A,
     P_AREF_D,
     P_AREF_L,
@@ -76,6 +95,7 @@ from railwind.physics.params import (
     S_PDELTA,
     S_WINDMODE,
     S_WINDTO,
+    WIND_MODE_CODE,
 )
 
 # Rows of the per-wheel output array ``wheel`` (shape (N_WHEEL_ROWS, 8)).
@@ -98,6 +118,10 @@ FASTMATH = False
 JIT = dict(cache=True, fastmath=FASTMATH, error_model="numpy")
 
 _DEG = 180.0 / math.pi
+# the dofs tables as arrays numba can index with a loop variable
+WHEELSET_BOGIE_A = np.array(WHEELSET_BOGIE)
+WHEELSET_BOGIE_SIGN_A = np.array(WHEELSET_BOGIE_SIGN)
+WHEELSET_AXLE_SIGN_A = np.array(WHEELSET_AXLE_SIGN)
 
 
 @njit(**JIT)
@@ -136,7 +160,7 @@ def aero_loads(p, V, wind_along, wind_vert, theta_w, tab):
     vertical turbulence w [m/s], ``theta_w`` [rad] the angle between the direction of travel and
     the direction the wind blows to.
     """
-    if p[S_WINDMODE] == 0.0:  # paper: wind speed only, coefficients at the wind angle
+    if int(p[S_WINDMODE]) == WIND_PAPER:  # paper: wind speed only, coefficients at the wind angle
         q = 0.5 * p[P_RHO] * (wind_along * wind_along + wind_vert * wind_vert)
         yaw = theta_w * _DEG
     else:  # relative wind (Bocciolone et al. 2008, EN 14067-6)
@@ -151,7 +175,16 @@ def aero_loads(p, V, wind_along, wind_vert, theta_w, tab):
     return sgn * q * cd * p[P_AREF_D], q * cl * p[P_AREF_L], sgn * q * cm * p[P_AREF_M], yaw
 
 
-@njit(**JIT)
+# Integer mode codes of the packed switches (the packed array is float64: decode once per call).
+CREEP_LINEAR, CREEP_NONLINEAR, CREEP_PAPER = (CREEP_CODE[k] for k in ("linear", "nonlinear", "paper"))
+CONTACT_LINEAR, CONTACT_HERTZ = CONTACT_CODE["linear_hertz"], CONTACT_CODE["hertz"]
+WIND_PAPER, WIND_RELATIVE = WIND_MODE_CODE["paper"], WIND_MODE_CODE["relative"]
+# The small per-unit and per-wheel laws below take and return scalars only and are inlined
+# into their callers (numba IR inlining), so the batched kernel can reuse them lane by lane.
+JIT_INLINE = dict(JIT, inline="always")
+
+
+@njit(**JIT_INLINE)
 def _point(y, z, ph, th, ps, px, py, pz, kappa):
     """Displacement of body point p in the local track frame at the point (spec §3.1, §3.3)."""
     dx = th * pz - ps * py - kappa * px * py
@@ -160,22 +193,22 @@ def _point(y, z, ph, th, ps, px, py, pz, kappa):
     return dx, dy, dz
 
 
-@njit(**JIT)
-def _add_unit(
-    gf, x, ia, a_ws, pax, pay, paz, ib, pbx, pby, pbz, kx, ky, kz, cx, cy, cz, S0, kappa, pdelta
-):
-    """Add one suspension unit between lower body A (block ``ia``) and upper body B (``ib``)."""
-    n = N_DOF
-    ya, za, pha = x[ia], x[ia + 1], x[ia + 2]
-    yad, zad, phad = x[n + ia], x[n + ia + 1], x[n + ia + 2]
-    if a_ws:  # wheelset: no pitch DOF, yaw in slot 3
-        tha, thad, psa, psad, iya = 0.0, 0.0, x[ia + 3], x[n + ia + 3], ia + 3
-    else:
-        tha, thad, psa, psad, iya = x[ia + 3], x[n + ia + 3], x[ia + 4], x[n + ia + 4], ia + 4
-    yb, zb, phb, thb, psb = x[ib], x[ib + 1], x[ib + 2], x[ib + 3], x[ib + 4]
-    ybd, zbd, phbd = x[n + ib], x[n + ib + 1], x[n + ib + 2]
-    thbd, psbd = x[n + ib + 3], x[n + ib + 4]
+@njit(**JIT_INLINE)
+def unit_loads(qa, qb, pa, pb, kc, S0, kappa, pdelta):
+    """Loads of one suspension unit between lower body A and upper body B (spec §3.1).
 
+    ``qa``, ``qb``: (y, z, phi, theta, psi) and their rates of A and B [m, rad, m/s, rad/s];
+    ``pa``, ``pb``: attachment points (x, y, z) [m] relative to each CG; ``kc``: stiffnesses
+    (x, y, z) [N/m] and dampings [N s/m]; ``S0`` [N] the preload, which pushes A down.
+    Returns the force F_y, F_z [N] on A, the moments (roll, pitch, yaw) [N m] on A and the
+    moments on B; B receives -F_y, -F_z. (Tuples keep every call under CPython's 30
+    positional arguments, beyond which numba cannot inline it.)
+    """
+    ya, za, pha, tha, psa, yad, zad, phad, thad, psad = qa
+    yb, zb, phb, thb, psb, ybd, zbd, phbd, thbd, psbd = qb
+    pax, pay, paz = pa
+    pbx, pby, pbz = pb
+    kx, ky, kz, cx, cy, cz = kc
     dax, day, daz = _point(ya, za, pha, tha, psa, pax, pay, paz, kappa)
     dbx, dby, dbz = _point(yb, zb, phb, thb, psb, pbx, pby, pbz, kappa)
     vax, vay, vaz = _point(yad, zad, phad, thad, psad, pax, pay, paz, 0.0)
@@ -192,42 +225,283 @@ def _add_unit(
         emx, emy = -0.5 * S0 * ddy, 0.5 * S0 * ddx
     else:
         qax, qay, qaz, qbx, qby, qbz, emx, emy = pax, pay, paz, pbx, pby, pbz, 0.0, 0.0
+    ma_x = qay * fz - qaz * fy + emx
+    ma_y = qaz * fx - qax * fz + emy
+    ma_z = qax * fy - qay * fx
+    mb_x = -(qby * fz - qbz * fy) + emx
+    mb_y = -(qbz * fx - qbx * fz) + emy
+    mb_z = qbx * fy - qby * fx  # subtracted from B's yaw
+    return fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z
 
-    gf[ia] += fy
-    gf[ia + 1] += fz
-    gf[ia + 2] += qay * fz - qaz * fy + emx
-    if not a_ws:
-        gf[ia + 3] += qaz * fx - qax * fz + emy
-    gf[iya] += qax * fy - qay * fx
+
+@njit(**JIT_INLINE)
+def _add_unit(
+    gf, x, ia, a_ws, pax, pay, paz, ib, pbx, pby, pbz, kx, ky, kz, cx, cy, cz, S0, kappa, pdelta
+):
+    """Add one suspension unit between lower body A (block ``ia``) and upper body B (``ib``)."""
+    n = N_DOF
+    if a_ws:  # wheelset: no pitch DOF
+        ya, za, pha, psa = x[ia + WY], x[ia + WZ], x[ia + WPHI], x[ia + WPSI]
+        yad, zad, phad, psad = x[n + ia + WY], x[n + ia + WZ], x[n + ia + WPHI], x[n + ia + WPSI]
+        tha = thad = 0.0
+    else:
+        ya, za, pha, tha, psa = x[ia + BY], x[ia + BZ], x[ia + BPHI], x[ia + BTHETA], x[ia + BPSI]
+        yad, zad, phad = x[n + ia + BY], x[n + ia + BZ], x[n + ia + BPHI]
+        thad, psad = x[n + ia + BTHETA], x[n + ia + BPSI]
+    yb, zb, phb, thb, psb = x[ib + BY], x[ib + BZ], x[ib + BPHI], x[ib + BTHETA], x[ib + BPSI]
+    ybd, zbd, phbd = x[n + ib + BY], x[n + ib + BZ], x[n + ib + BPHI]
+    thbd, psbd = x[n + ib + BTHETA], x[n + ib + BPSI]
+    fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = unit_loads(
+        (ya, za, pha, tha, psa, yad, zad, phad, thad, psad),
+        (yb, zb, phb, thb, psb, ybd, zbd, phbd, thbd, psbd),
+        (pax, pay, paz), (pbx, pby, pbz), (kx, ky, kz, cx, cy, cz), S0, kappa, pdelta,
+    )  # fmt: skip
+    if a_ws:
+        gf[ia + WY] += fy
+        gf[ia + WZ] += fz
+        gf[ia + WPHI] += ma_x
+        gf[ia + WPSI] += ma_z
+    else:
+        gf[ia + BY] += fy
+        gf[ia + BZ] += fz
+        gf[ia + BPHI] += ma_x
+        gf[ia + BTHETA] += ma_y
+        gf[ia + BPSI] += ma_z
     # B receives -f
-    gf[ib] -= fy
-    gf[ib + 1] -= fz
-    gf[ib + 2] += -(qby * fz - qbz * fy) + emx
-    gf[ib + 3] += -(qbz * fx - qbx * fz) + emy
-    gf[ib + 4] -= qbx * fy - qby * fx
+    gf[ib + BY] -= fy
+    gf[ib + BZ] -= fz
+    gf[ib + BPHI] += mb_x
+    gf[ib + BTHETA] += mb_y
+    gf[ib + BPSI] -= mb_z
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
+def bump_stop_force(dty, dcy, gap, k):
+    """Secondary lateral bump-stop force [N] on the bogie (spec §3.5), dead band +/- ``gap``
+    [m] on the car-minus-bogie lateral displacement."""
+    d = dcy - dty
+    if d > gap:
+        return k * (d - gap)
+    if d < -gap:
+        return k * (d + gap)
+    return 0.0
+
+
+@njit(**JIT_INLINE)
 def _add_bump_stop(gf, x, it, s_i, p, kappa):
-    """Secondary lateral bump stop of bogie block ``it`` (spec §3.5), dead band +/- gap."""
+    """Secondary lateral bump stop of bogie block ``it`` (spec §3.5)."""
     hts, hcs, lc = p[P_HTS], p[P_HCS], p[P_LC]
     ic = C0
-    _, dty, _ = _point(x[it], x[it + 1], x[it + 2], x[it + 3], x[it + 4], 0.0, 0.0, hts, kappa)
-    _, dcy, _ = _point(x[ic], x[ic + 1], x[ic + 2], x[ic + 3], x[ic + 4], s_i * lc, 0.0, -hcs, kappa)
-    d = dcy - dty
-    gap = p[P_BS_GAP]
-    if d > gap:
-        f = p[P_BS_K] * (d - gap)
-    elif d < -gap:
-        f = p[P_BS_K] * (d + gap)
-    else:
+    _, dty, _ = _point(
+        x[it + BY], x[it + BZ], x[it + BPHI], x[it + BTHETA], x[it + BPSI], 0.0, 0.0, hts, kappa
+    )
+    _, dcy, _ = _point(
+        x[ic + BY], x[ic + BZ], x[ic + BPHI], x[ic + BTHETA], x[ic + BPSI], s_i * lc, 0.0, -hcs, kappa
+    )
+    f = bump_stop_force(dty, dcy, p[P_BS_GAP], p[P_BS_K])
+    if f == 0.0:
         return
     # force f on the bogie at (0, 0, h_ts), -f on the car at (s_i l_c, 0, -h_cs)
-    gf[it] += f
-    gf[it + 2] += -hts * f
-    gf[ic] -= f
-    gf[ic + 2] -= hcs * f
-    gf[ic + 4] -= s_i * lc * f
+    gf[it + BY] += f
+    gf[it + BPHI] += -hts * f
+    gf[ic + BY] -= f
+    gf[ic + BPHI] -= hcs * f
+    gf[ic + BPSI] -= s_i * lc * f
+
+
+@njit(**JIT_INLINE)
+def normal_contact(contact_mode, dk, dkd, delta0, c_h, Ps, Krz, Crz, ps_krz):
+    """Tread normal force N [N] and lift height [m] of one wheel (spec §5.2, §14.1-14.3).
+
+    ``dk`` [m] is the rail-minus-wheel approach (compression grows with it), ``dkd`` [m/s] its
+    rate; damping acts only in contact and N never pulls.
+    """
+    if contact_mode == CONTACT_HERTZ:
+        comp = delta0 + dk
+        nk = 0.0 if comp <= 0.0 else max(0.0, c_h * comp * math.sqrt(comp) + Crz * dkd)
+        lift = -comp
+    else:
+        nel = Ps + Krz * dk
+        nk = 0.0 if nel <= 0.0 else max(0.0, nel + Crz * dkd)
+        lift = -(ps_krz + dk)
+    return nk, lift
+
+
+@njit(**JIT_INLINE)
+def creep_alpha(f_lin, mu_n):
+    """Saturation factor alpha(beta), beta = f_lin / (mu N) (spec §5.5, paper eq. 14)."""
+    if mu_n <= 0.0:
+        return 0.0
+    beta = f_lin / mu_n
+    if beta <= 3.0:
+        return 1.0 - beta * (1.0 / 3.0) + beta * beta * (1.0 / 27.0)
+    return 1.0 / beta
+
+
+@njit(**JIT_INLINE)
+def creep_saturation(creep_mode, fxl, fyl, nl, fxr, fyr, nr, mu):
+    """Saturation factors (alpha_L, alpha_R) of the two wheels of a wheelset (spec §5.5, §14.9):
+    per wheel (nonlinear), common per wheelset (paper) or 1 (linear); 0 on a lifted wheel."""
+    if creep_mode == CREEP_NONLINEAR:
+        al = creep_alpha(math.sqrt(fxl * fxl + fyl * fyl), mu * nl)
+        ar = creep_alpha(math.sqrt(fxr * fxr + fyr * fyr), mu * nr)
+    elif creep_mode == CREEP_PAPER:
+        fl = math.sqrt(fxl * fxl + fyl * fyl)
+        fr = math.sqrt(fxr * fxr + fyr * fyr)
+        al = creep_alpha(fl + fr, mu * (nl + nr))
+        ar = al
+    else:
+        al = 1.0
+        ar = 1.0
+    if nl == 0.0:
+        al = 0.0
+    if nr == 0.0:
+        ar = 0.0
+    return al, ar
+
+
+@njit(**JIT_INLINE)
+def flange_force(side, e, flange, kf, df):
+    """Flange spring force [N] on wheel ``side`` (0 = L, 1 = R) at lateral wheel-minus-rail
+    offset ``e`` [m]: dead band ``df`` [m], stiffness ``kf`` [N/m] (spec §5.6)."""
+    if flange:
+        if side == 0 and e > df:
+            return -kf * (e - df)
+        if side == 1 and e < -df:
+            return -kf * (e + df)
+    return 0.0
+
+
+@njit(**JIT_INLINE)
+def wheel_creep(sk, e, pswd, xi_y, inv_v, lam_r0, a, kappa, V, f11, f12, f22, f33):
+    """Linear Kalker creep forces F_x, F_y [N] and spin moment M_z [N m] of one wheel
+    (spec §5.3-5.4); ``sk`` = +1 outer (L), -1 inner (R) wheel."""
+    xi_x = -sk * (lam_r0 * e + a * pswd * inv_v - a * kappa)
+    xi_sp = (pswd - V * kappa) * inv_v - sk * lam_r0
+    fx = -f33 * xi_x
+    fy = -f11 * xi_y - f12 * xi_sp
+    mz = f12 * xi_y - f22 * xi_sp
+    return fx, fy, mz
+
+
+@njit(**JIT_INLINE)
+def contact_params(p):
+    """The wheel-rail parameters :func:`wheelset_loads` reads, as one tuple: r0, a, lambda, mu,
+    f11, f12, f22, f33, delta0, C_H, P_s, K_rz, C_rz, k_f, delta_f, creep-vertical switch, I_wy."""
+    return (
+        p[P_R0], p[P_A], p[P_LAM], p[P_MU], p[P_F11], p[P_F12], p[P_F22], p[P_F33], p[P_DELTA0],
+        p[P_CH], p[P_PS], p[P_KRZ], p[P_CRZ], p[P_KF], p[P_DF], p[S_CREEPV], p[P_IWY],
+    )  # fmt: skip
+
+
+@njit(**JIT_INLINE)
+def wheel_contact(sk, q, xi_y, ry, rz, sy, sz, kin, cp, contact_mode):
+    """Normal force, lift and linear creep forces of one wheel (spec §5.1-5.4, §14.2).
+
+    ``sk`` = +1 outer (L), -1 inner (R) wheel; ``q`` the wheelset's (y, z, phi, psi) and rates;
+    ``ry, rz`` [m] the rail's lateral and vertical irregularity under the wheel and ``sy, sz``
+    [m/m] their slopes along the track; ``kin`` and ``cp`` as in :func:`wheelset_loads`.
+    Returns N [N], lift [m], F_x, F_y [N], M_z [N m] and the lateral wheel-minus-rail offset
+    e [m].
+    """
+    yw, zw, phw, _, ywd, zwd, phwd, pswd = q
+    V, kappa, inv_v, _, lam_r0, ps_krz = kin
+    a, lam, f11, f12, f22, f33 = cp[1], cp[2], cp[4], cp[5], cp[6], cp[7]
+    e = yw - ry
+    ed = ywd - V * sy
+    dk = rz - (zw + sk * a * phw - sk * lam * e)
+    dkd = V * sz - (zwd + sk * a * phwd - sk * lam * ed)
+    nk, lift = normal_contact(contact_mode, dk, dkd, cp[8], cp[9], cp[10], cp[11], cp[12], ps_krz)
+    fx, fy, mz = wheel_creep(sk, e, pswd, xi_y, inv_v, lam_r0, a, kappa, V, f11, f12, f22, f33)
+    return nk, lift, fx, fy, mz, e
+
+
+@njit(**JIT_INLINE)
+def wheel_loads(side, sk, al, fx, fy, mz, nk, e, psw, phw, yw, ry, cp, flange):
+    """Saturated tread forces of one wheel in the track frame (spec §5.5-5.7, §14.4).
+
+    Returns Q (lateral) and P (vertical) [N], the flange force [N], the wheel's roll moment
+    about the wheelset centre [N m] and its yaw moment [N m].
+    """
+    r0, a, lam, kf, df, creepv = cp[0], cp[1], cp[2], cp[13], cp[14], cp[15]
+    fx, fy, mz = al * fx, al * fy, al * mz
+    fty = fx * psw + fy
+    delta = lam + sk * phw
+    ff = flange_force(side, e, flange, kf, df)
+    qk = fty - sk * nk * delta + ff
+    pk = nk + creepv * sk * delta * fty
+    rk = r0 + sk * lam * e
+    mx = (sk * a + ry - yw) * pk + rk * qk
+    mzk = -sk * a * fx + mz  # the longitudinal force acts on no DOF; its yaw moment is here
+    return qk, pk, ff, mx, mzk
+
+
+@njit(**JIT_INLINE)
+def wheelset_loads(q, rail, kin, cp, contact_mode, creep_mode, flange, gyro_on):
+    """Wheel-rail loads of one wheelset (spec §5, §14.2-14.4).
+
+    Parameters
+    ----------
+    q : tuple
+        The wheelset's y [m], z [m], phi [rad], psi [rad] and their rates.
+    rail : tuple
+        Irregularities under the wheels y_rL, y_rR, z_rL, z_rR [m] and their slopes [m/m].
+    kin : tuple
+        V [m/s], kappa [1/m], 1/V, 1/r0, lambda/r0, P_s/K_rz (per-call constants).
+    cp : tuple
+        :func:`contact_params`.
+
+    Returns
+    -------
+    The generalised forces of the contact (y, z, roll, yaw) [N, N m] and per wheel (L, R) the
+    tread normal force N, lift, P, Q and flange force.
+    """
+    yw, _, phw, psw, ywd, _, phwd, pswd = q
+    ryl, ryr, rzl, rzr, syl, syr, szl, szr = rail
+    V, kappa, inv_v, inv_r0 = kin[0], kin[1], kin[2], kin[3]
+    r0, a, lam, mu, iwy = cp[0], cp[1], cp[2], cp[3], cp[16]
+    xi_y = (ywd + r0 * phwd) * inv_v - psw
+    # linear creep forces of both wheels first: the saturation may couple them
+    nl, lift_l, fxl, fyl, mzl, el = wheel_contact(1.0, q, xi_y, ryl, rzl, syl, szl, kin, cp, contact_mode)
+    nr, lift_r, fxr, fyr, mzr, er = wheel_contact(-1.0, q, xi_y, ryr, rzr, syr, szr, kin, cp, contact_mode)
+    al, ar = creep_saturation(creep_mode, fxl, fyl, nl, fxr, fyr, nr, mu)
+    ql, pl, ffl, mxl, mzl_ = wheel_loads(0, 1.0, al, fxl, fyl, mzl, nl, el, psw, phw, yw, ryl, cp, flange)
+    qr, pr, ffr, mxr, mzr_ = wheel_loads(1, -1.0, ar, fxr, fyr, mzr, nr, er, psw, phw, yw, ryr, cp, flange)
+    # sums in the order of a per-side loop (0.0 + L + R): the bits of the original kernel
+    fcy = 0.0
+    fcy += ql
+    fcy += qr
+    fcz = 0.0
+    fcz += pl
+    fcz += pr
+    mcx = 0.0
+    mcx += mxl
+    mcx += mxr
+    mcz = 0.0
+    mcz += mzl_
+    mcz += mzr_
+    mcz += a * lam * psw * (nl + nr)  # gravitational yaw moment of the conical wheelset
+    gyro = iwy * V * inv_r0 if gyro_on else 0.0
+    g_phi = mcx + gyro * (pswd - V * kappa)
+    g_psi = mcz - gyro * phwd
+    return (fcy, fcz, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr)
+
+
+@njit(**JIT_INLINE)
+def wind_sample(t, wind_t0, wind_dt, wind_along, wind_vert):
+    """Horizontal and vertical wind speed [m/s] at time ``t`` [s]: linear interpolation of the
+    samples, held beyond the record."""
+    u_t = (t - wind_t0) / wind_dt
+    nw = wind_along.shape[0]
+    if u_t <= 0.0:
+        return wind_along[0], wind_vert[0]
+    if u_t >= nw - 1:
+        return wind_along[nw - 1], wind_vert[nw - 1]
+    kw = int(u_t)
+    fw = u_t - kw
+    ua = wind_along[kw] + fw * (wind_along[kw + 1] - wind_along[kw])
+    uv = wind_vert[kw] + fw * (wind_vert[kw + 1] - wind_vert[kw])
+    return ua, uv
 
 
 @njit(**JIT)
@@ -299,13 +573,12 @@ def rhs(
 
     # --- suspension (spec §3) ---
     for iw in range(4):
-        ib = iw // 2
-        s_j = 1.0 if iw % 2 == 0 else -1.0
-        it = T0 + 5 * ib
+        s_j = float(WHEELSET_AXLE_SIGN_A[iw])
+        it = T0 + 5 * WHEELSET_BOGIE_A[iw]
         for side in range(2):
             sg = 1.0 - 2.0 * side
             _add_unit(
-                gf, x, 4 * iw, True, 0.0, sg * dp, 0.0, it, s_j * lw, sg * dp, -htp,
+                gf, x, W0 + 4 * iw, True, 0.0, sg * dp, 0.0, it, s_j * lw, sg * dp, -htp,
                 p[P_KPX], p[P_KPY], p[P_KPZ], p[P_CPX], p[P_CPY], p[P_CPZ], p[P_S0P], kappa, pdelta,
             )  # fmt: skip
     for ib in range(2):
@@ -321,154 +594,62 @@ def rhs(
             _add_bump_stop(gf, x, it, s_i, p, kappa)
 
     # --- wheel-rail contact (spec §5, §14.2-14.4) ---
-    r0, a, lam, mu = p[P_R0], p[P_A], p[P_LAM], p[P_MU]
-    f11, f12, f22, f33 = p[P_F11], p[P_F12], p[P_F22], p[P_F33]
-    Ps, Krz, Crz = p[P_PS], p[P_KRZ], p[P_CRZ]
-    hertz = p[S_CONTACT] != 0.0
-    creep_mode = p[S_CREEP]
-    creepv = p[S_CREEPV]
-    flange = p[S_FLANGE] != 0.0
-    kf, df = p[P_KF], p[P_DF]
+    contact_mode, creep_mode = int(p[S_CONTACT]), int(p[S_CREEP])
+    flange, gyro_on = p[S_FLANGE] != 0.0, p[S_GYRO] != 0.0
     rv = work[WORK_RV : WORK_RV + 4]
     rs = work[WORK_RS : WORK_RS + 4]
     s_car = s_car0 + V * (t - t0)
     # reciprocals once: a division costs ~5 multiplications and the contact loop runs 8 times
     inv_v = 1.0 / V
-    inv_r0 = 1.0 / r0
-    lam_r0 = lam * inv_r0
-    ps_krz = Ps / Krz
+    inv_r0 = 1.0 / p[P_R0]
+    lam_r0 = p[P_LAM] * inv_r0
+    ps_krz = p[P_PS] / p[P_KRZ]
+    mw = p[P_MW]
+    cp = contact_params(p)
+    kin = (V, kappa, inv_v, inv_r0, lam_r0, ps_krz)
     for iw in range(4):
-        b = 4 * iw
-        s_i = 1.0 if iw < 2 else -1.0
-        s_j = 1.0 if iw % 2 == 0 else -1.0
-        yw, zw, phw, psw = x[b], x[b + 1], x[b + 2], x[b + 3]
-        ywd, zwd, phwd, pswd = x[n + b], x[n + b + 1], x[n + b + 2], x[n + b + 3]
+        b = W0 + 4 * iw
+        s_i = float(WHEELSET_BOGIE_SIGN_A[iw])
+        s_j = float(WHEELSET_AXLE_SIGN_A[iw])
         hermite_eval(irr_s0, irr_ds, irr_val, irr_slope, s_car + s_i * lc + s_j * lw, rv, rs)
-        # linear creep forces of both wheels first: the saturation may couple them
-        fxl = fyl = mzl = nl = 0.0
-        fxr = fyr = mzr = nr = 0.0
-        xi_y = (ywd + r0 * phwd) * inv_v - psw
-        for side in range(2):
-            sk = 1.0 - 2.0 * side
-            e = yw - rv[side]
-            ed = ywd - V * rs[side]
-            dk = rv[2 + side] - (zw + sk * a * phw - sk * lam * e)
-            dkd = V * rs[2 + side] - (zwd + sk * a * phwd - sk * lam * ed)
-            if hertz:
-                comp = p[P_DELTA0] + dk
-                nk = 0.0 if comp <= 0.0 else max(0.0, p[P_CH] * comp * math.sqrt(comp) + Crz * dkd)
-                lift = -comp
-            else:
-                nel = Ps + Krz * dk
-                nk = 0.0 if nel <= 0.0 else max(0.0, nel + Crz * dkd)
-                lift = -(ps_krz + dk)
-            xi_x = -sk * (lam_r0 * e + a * pswd * inv_v - a * kappa)
-            xi_sp = (pswd - V * kappa) * inv_v - sk * lam_r0
-            fx = -f33 * xi_x
-            fy = -f11 * xi_y - f12 * xi_sp
-            mz = f12 * xi_y - f22 * xi_sp
-            k = 2 * iw + side
-            wheel[W_N, k] = nk
-            wheel[W_LIFT, k] = lift
-            if side == 0:
-                fxl, fyl, mzl, nl = fx, fy, mz, nk
-            else:
-                fxr, fyr, mzr, nr = fx, fy, mz, nk
-        # heuristic saturation (spec §5.5): beta = |F_linear| / (mu N)
-        if creep_mode == 1.0:
-            al = _alpha(math.sqrt(fxl * fxl + fyl * fyl), mu * nl)
-            ar = _alpha(math.sqrt(fxr * fxr + fyr * fyr), mu * nr)
-        elif creep_mode == 2.0:
-            fl = math.sqrt(fxl * fxl + fyl * fyl)
-            fr = math.sqrt(fxr * fxr + fyr * fyr)
-            al = _alpha(fl + fr, mu * (nl + nr))
-            ar = al
-        else:
-            al = 1.0
-            ar = 1.0
-        if nl == 0.0:
-            al = 0.0
-        if nr == 0.0:
-            ar = 0.0
-        fcy = fcz = mcx = mcz = 0.0
-        for side in range(2):
-            sk = 1.0 - 2.0 * side
-            if side == 0:
-                fx, fy, mz, nk = al * fxl, al * fyl, al * mzl, nl
-            else:
-                fx, fy, mz, nk = ar * fxr, ar * fyr, ar * mzr, nr
-            e = yw - rv[side]
-            fty = fx * psw + fy
-            delta = lam + sk * phw
-            ff = 0.0
-            if flange:
-                if side == 0 and e > df:
-                    ff = -kf * (e - df)
-                elif side == 1 and e < -df:
-                    ff = -kf * (e + df)
-            qk = fty - sk * nk * delta + ff
-            pk = nk + creepv * sk * delta * fty
-            rk = r0 + sk * lam * e
-            fcy += qk
-            fcz += pk
-            mcx += (sk * a + rv[side] - yw) * pk + rk * qk
-            mcz += -sk * a * fx + mz
-            k = 2 * iw + side
-            wheel[W_P, k] = pk
-            wheel[W_Q, k] = qk
-            wheel[W_FLANGE, k] = ff
-            # the longitudinal force acts on no DOF (no x DOF); its yaw moment is in mcz
-        mcz += a * lam * psw * (nl + nr)  # gravitational yaw moment of the conical wheelset
-        mw = p[P_MW]
-        gyro = p[P_IWY] * V * inv_r0 if p[S_GYRO] != 0.0 else 0.0
-        gf[b] += fcy + mw * a_nc
-        gf[b + 1] += fcz - mw * g_n
-        gf[b + 2] += mcx + gyro * (pswd - V * kappa)
-        gf[b + 3] += mcz - gyro * phwd
+        g_y, g_z, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr = wheelset_loads(
+            (x[b + WY], x[b + WZ], x[b + WPHI], x[b + WPSI],
+             x[n + b + WY], x[n + b + WZ], x[n + b + WPHI], x[n + b + WPSI]),
+            (rv[0], rv[1], rv[2], rv[3], rs[0], rs[1], rs[2], rs[3]),
+            kin, cp, contact_mode, creep_mode, flange, gyro_on,
+        )  # fmt: skip
+        k = 2 * iw
+        wheel[W_N, k], wheel[W_N, k + 1] = nl, nr
+        wheel[W_LIFT, k], wheel[W_LIFT, k + 1] = lift_l, lift_r
+        wheel[W_P, k], wheel[W_P, k + 1] = pl, pr
+        wheel[W_Q, k], wheel[W_Q, k + 1] = ql, qr
+        wheel[W_FLANGE, k], wheel[W_FLANGE, k + 1] = ffl, ffr
+        gf[b + WY] += g_y + mw * a_nc
+        gf[b + WZ] += g_z - mw * g_n
+        gf[b + WPHI] += g_phi
+        gf[b + WPSI] += g_psi
 
     # --- body loads: gravity, curving, wind ---
     mt = p[P_MT]
     for ib in range(2):
         it = T0 + 5 * ib
-        gf[it] += mt * a_nc
-        gf[it + 1] -= mt * g_n
+        gf[it + BY] += mt * a_nc
+        gf[it + BZ] -= mt * g_n
     mc = p[P_MC]
-    # wind samples: linear interpolation, held beyond the record
-    u_t = (t - wind_t0) / wind_dt
-    nw = wind_along.shape[0]
-    if u_t <= 0.0:
-        ua, uv = wind_along[0], wind_vert[0]
-    elif u_t >= nw - 1:
-        ua, uv = wind_along[nw - 1], wind_vert[nw - 1]
-    else:
-        kw = int(u_t)
-        fw = u_t - kw
-        ua = wind_along[kw] + fw * (wind_along[kw + 1] - wind_along[kw])
-        uv = wind_vert[kw] + fw * (wind_vert[kw + 1] - wind_vert[kw])
+    ua, uv = wind_sample(t, wind_t0, wind_dt, wind_along, wind_vert)
     fd, fl_, mov, yaw = aero_loads(p, V, ua, uv, theta_w, aero_tab)
     aero_out[A_FD] = fd
     aero_out[A_FL] = fl_
     aero_out[A_MOV] = mov
     aero_out[A_WIND] = ua
     aero_out[A_YAW] = yaw
-    gf[C0] += mc * a_nc + fd
-    gf[C0 + 1] += -mc * g_n + fl_
-    gf[C0 + 2] -= mov
+    gf[C0 + BY] += mc * a_nc + fd
+    gf[C0 + BZ] += -mc * g_n + fl_
+    gf[C0 + BPHI] -= mov
 
     for i in range(n):
         dx[i] = x[n + i]
         dx[n + i] = gf[i] * minv[i]
-
-
-@njit(**JIT)
-def _alpha(f_lin, mu_n):
-    """Saturation factor alpha(beta), beta = f_lin / (mu N) (spec §5.5, paper eq. 14)."""
-    if mu_n <= 0.0:
-        return 0.0
-    beta = f_lin / mu_n
-    if beta <= 3.0:
-        return 1.0 - beta * (1.0 / 3.0) + beta * beta * (1.0 / 27.0)
-    return 1.0 / beta
 
 
 def inverse_masses(p: np.ndarray) -> np.ndarray:

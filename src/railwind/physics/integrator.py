@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from railwind.physics.dofs import C0, DOF_UNITS, N_DOF, N_STATE
+from railwind.physics.dofs import BPHI, C0, DOF_UNITS, N_DOF, N_STATE
 from railwind.physics.equations import (
     JIT,
     N_AERO,
@@ -111,62 +111,9 @@ def rk4_integrate(
         rhs(t, x, k1, p, minv, V, kappa, cant, s_car0, t_start, irr_s0, irr_ds, irr_val,
             irr_slope, wind_t0, wind_dt, wind_along, wind_vert, theta_w, aero_tab, wheel, work,
             aero)  # fmt: skip
-        # --- outcome checks on the state x at time t (its wheel forces are in `wheel`) ---
-        # The first state of a call is the last one of the previous call: already counted.
-        fresh = t > events[EV_CHECKED_T]
-        events[EV_CHECKED_T] = t
-        any_lift = False
-        for k in range(8):
-            if wheel[W_N, k] == 0.0:
-                any_lift = True
-                if wheel[W_LIFT, k] > hf:
-                    status = STATUS_DERAILED
-                    events[EV_STATUS_WHEEL] = k
-        if any_lift and fresh:
-            events[EV_LIFT_STEPS] += 1.0
-            if math.isnan(events[EV_FIRST_LIFT_T]):
-                events[EV_FIRST_LIFT_T] = t
-        for b in range(2):
-            for side in range(2):
-                k_front = 4 * b + side
-                k_rear = 4 * b + 2 + side
-                slot = EV_LIFT_TIMER + 2 * b + side
-                if wheel[W_N, k_front] == 0.0 and wheel[W_N, k_rear] == 0.0:
-                    if fresh:
-                        events[slot] += dt
-                    if events[slot] >= OVERTURN_LIFT_S - 0.5 * dt and status == STATUS_OK:
-                        status = STATUS_OVERTURNED
-                        events[EV_STATUS_WHEEL] = 2 * b + side
-                else:
-                    events[slot] = 0.0
-        if abs(x[C0 + 2]) >= OVERTURN_ROLL_RAD and status == STATUS_OK:
-            status = STATUS_OVERTURNED
-            events[EV_STATUS_WHEEL] = -1
-        finite = True
-        for i in range(n):
-            v = x[i]
-            if not math.isfinite(v) or not math.isfinite(k1[i]):
-                finite = False
-                break
-            if i < N_DOF and abs(v) > DIVERGED_DISP:
-                finite = False
-                break
-            if i >= N_DOF:
-                is_angle = IS_ANGLE[i - N_DOF]
-                if abs(k1[i]) > (10.0 * DIVERGED_ACC if is_angle else DIVERGED_ACC):
-                    finite = False
-                    break
-        if not finite:
-            status = STATUS_DIVERGED  # overrides an outcome seen in the same step
+        status = check_outcome(t, x, k1, wheel, events, dt, hf)
         if step % record_every == 0:
-            if record_state:
-                for i in range(n):
-                    out_x[rows, i] = x[i]
-            for r in range(N_WHEEL_ROWS):
-                for k in range(8):
-                    out_wheel[rows, r, k] = wheel[r, k]
-            for r in range(N_AERO):
-                out_aero[rows, r] = aero[r]
+            record_row(rows, x, wheel, aero, record_state, out_x, out_wheel, out_aero)
             rows += 1
         if status != STATUS_OK:
             events[EV_STATUS_T] = t
@@ -192,3 +139,78 @@ def rk4_integrate(
         for i in range(n):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return status, step, rows
+
+
+@njit(**JIT)
+def check_outcome(t, x, k1, wheel, events, dt, hf):
+    """Outcome of the state ``x`` at time ``t`` [s] whose derivative is ``k1`` and whose wheel
+    quantities are ``wheel`` (5, 8); updates the lift timers and counters in ``events``.
+
+    Derailed: a lifted wheel (N = 0) higher than the flange height ``hf`` [m]; overturned: both
+    wheels of one side of a bogie lifted for >= OVERTURN_LIFT_S, or car roll beyond
+    OVERTURN_ROLL_RAD; diverged (overrides the others): a non-finite value or one beyond the
+    divergence guards. Returns the status code.
+    """
+    status = STATUS_OK
+    # The first state of a call is the last one of the previous call: already counted.
+    fresh = t > events[EV_CHECKED_T]
+    events[EV_CHECKED_T] = t
+    any_lift = False
+    for k in range(8):
+        if wheel[W_N, k] == 0.0:
+            any_lift = True
+            if wheel[W_LIFT, k] > hf:
+                status = STATUS_DERAILED
+                events[EV_STATUS_WHEEL] = k
+    if any_lift and fresh:
+        events[EV_LIFT_STEPS] += 1.0
+        if math.isnan(events[EV_FIRST_LIFT_T]):
+            events[EV_FIRST_LIFT_T] = t
+    for b in range(2):
+        for side in range(2):
+            k_front = 4 * b + side
+            k_rear = 4 * b + 2 + side
+            slot = EV_LIFT_TIMER + 2 * b + side
+            if wheel[W_N, k_front] == 0.0 and wheel[W_N, k_rear] == 0.0:
+                if fresh:
+                    events[slot] += dt
+                if events[slot] >= OVERTURN_LIFT_S - 0.5 * dt and status == STATUS_OK:
+                    status = STATUS_OVERTURNED
+                    events[EV_STATUS_WHEEL] = 2 * b + side
+            else:
+                events[slot] = 0.0
+    if abs(x[C0 + BPHI]) >= OVERTURN_ROLL_RAD and status == STATUS_OK:
+        status = STATUS_OVERTURNED
+        events[EV_STATUS_WHEEL] = -1
+    if not state_is_sane(x, k1):
+        status = STATUS_DIVERGED  # overrides an outcome seen in the same step
+    return status
+
+
+@njit(**JIT)
+def state_is_sane(x, k1):
+    """False if ``x`` or its derivative ``k1`` is non-finite or beyond the divergence guards."""
+    for i in range(N_STATE):
+        v = x[i]
+        if not math.isfinite(v) or not math.isfinite(k1[i]):
+            return False
+        if i < N_DOF and abs(v) > DIVERGED_DISP:
+            return False
+        if i >= N_DOF:
+            is_angle = IS_ANGLE[i - N_DOF]
+            if abs(k1[i]) > (10.0 * DIVERGED_ACC if is_angle else DIVERGED_ACC):
+                return False
+    return True
+
+
+@njit(**JIT)
+def record_row(row, x, wheel, aero, record_state, out_x, out_wheel, out_aero):
+    """Copy the state (if ``record_state``), wheel quantities and loads into row ``row``."""
+    if record_state:
+        for i in range(N_STATE):
+            out_x[row, i] = x[i]
+    for r in range(N_WHEEL_ROWS):
+        for k in range(8):
+            out_wheel[row, r, k] = wheel[r, k]
+    for r in range(N_AERO):
+        out_aero[row, r] = aero[r]
