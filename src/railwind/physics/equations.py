@@ -152,20 +152,21 @@ def aero_coefficients(angle_deg, tab):
 
 
 @njit(**JIT)
-def aero_loads(p, V, wind_along, wind_vert, theta_w, tab):
+def aero_loads(p, V, wind_along, wind_vert, theta_w, cos_w, sin_w, tab):
     """Drag F_D [N] (+y for wind_to = +1), lift F_L [N] (+z), overturning moment M_ov [N m]
     and the yaw angle used [deg] (spec §7.2, sign rule §14.7).
 
     ``wind_along`` is the horizontal wind speed U + u [m/s] (ramp included), ``wind_vert`` the
     vertical turbulence w [m/s], ``theta_w`` [rad] the angle between the direction of travel and
-    the direction the wind blows to.
+    the direction the wind blows to, ``cos_w``, ``sin_w`` its cosine and sine (constant over a
+    kernel call, so computed once per call).
     """
     if int(p[S_WINDMODE]) == WIND_PAPER:  # paper: wind speed only, coefficients at the wind angle
         q = 0.5 * p[P_RHO] * (wind_along * wind_along + wind_vert * wind_vert)
         yaw = theta_w * _DEG
     else:  # relative wind (Bocciolone et al. 2008, EN 14067-6)
-        vx = wind_along * math.cos(theta_w) - V
-        vy = wind_along * math.sin(theta_w)
+        vx = wind_along * cos_w - V
+        vy = wind_along * sin_w
         q = 0.5 * p[P_RHO] * (vx * vx + vy * vy + wind_vert * wind_vert)
         yaw = math.atan2(vy, -vx) * _DEG
         if yaw < 0.0:
@@ -406,12 +407,12 @@ def wheel_contact(sk, q, xi_y, ry, rz, sy, sz, kin, cp, contact_mode):
     """
     yw, zw, phw, _, ywd, zwd, phwd, pswd = q
     V, kappa, inv_v, _, lam_r0, ps_krz = kin
-    a, lam, f11, f12, f22, f33 = cp[1], cp[2], cp[4], cp[5], cp[6], cp[7]
+    _, a, lam, _, f11, f12, f22, f33, delta0, c_h, Ps, Krz, Crz, _, _, _, _ = cp
     e = yw - ry
     ed = ywd - V * sy
     dk = rz - (zw + sk * a * phw - sk * lam * e)
     dkd = V * sz - (zwd + sk * a * phwd - sk * lam * ed)
-    nk, lift = normal_contact(contact_mode, dk, dkd, cp[8], cp[9], cp[10], cp[11], cp[12], ps_krz)
+    nk, lift = normal_contact(contact_mode, dk, dkd, delta0, c_h, Ps, Krz, Crz, ps_krz)
     fx, fy, mz = wheel_creep(sk, e, pswd, xi_y, inv_v, lam_r0, a, kappa, V, f11, f12, f22, f33)
     return nk, lift, fx, fy, mz, e
 
@@ -423,7 +424,7 @@ def wheel_loads(side, sk, al, fx, fy, mz, nk, e, psw, phw, yw, ry, cp, flange):
     Returns Q (lateral) and P (vertical) [N], the flange force [N], the wheel's roll moment
     about the wheelset centre [N m] and its yaw moment [N m].
     """
-    r0, a, lam, kf, df, creepv = cp[0], cp[1], cp[2], cp[13], cp[14], cp[15]
+    r0, a, lam, _, _, _, _, _, _, _, _, _, _, kf, df, creepv, _ = cp
     fx, fy, mz = al * fx, al * fy, al * mz
     fty = fx * psw + fy
     delta = lam + sk * phw
@@ -458,8 +459,8 @@ def wheelset_loads(q, rail, kin, cp, contact_mode, creep_mode, flange, gyro_on):
     """
     yw, _, phw, psw, ywd, _, phwd, pswd = q
     ryl, ryr, rzl, rzr, syl, syr, szl, szr = rail
-    V, kappa, inv_v, inv_r0 = kin[0], kin[1], kin[2], kin[3]
-    r0, a, lam, mu, iwy = cp[0], cp[1], cp[2], cp[3], cp[16]
+    V, kappa, inv_v, inv_r0, _, _ = kin
+    r0, a, lam, mu, _, _, _, _, _, _, _, _, _, _, _, _, iwy = cp
     xi_y = (ywd + r0 * phwd) * inv_v - psw
     # linear creep forces of both wheels first: the saturation may couple them
     nl, lift_l, fxl, fyl, mzl, el = wheel_contact(1.0, q, xi_y, ryl, rzl, syl, szl, kin, cp, contact_mode)
@@ -560,13 +561,38 @@ def rhs(
     work : ndarray (N_WORK,)
         Scratch space. ``aero_out`` (5,) receives F_D, F_L, M_ov, wind speed, yaw angle.
     """
+    cc = call_constants(p, V, kappa, cant, theta_w)
+    rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slope, wind_t0,
+             wind_dt, wind_along, wind_vert, aero_tab, wheel, work, aero_out)  # fmt: skip
+
+
+@njit(**JIT_INLINE)
+def call_constants(p, V, kappa, cant, theta_w):
+    """What :func:`rhs_core` needs that is constant over a kernel call (speed, curvature, cant
+    and wind angle are held per call): V, kappa, cant, theta_w, a_nc, g_n, 1/V, 1/r0,
+    lambda/r0, P_s/K_rz, cos(theta_w), sin(theta_w)."""
+    g = p[P_G]
+    a_nc = V * V * kappa - g * cant  # lateral specific load in the track plane (spec §1.1)
+    g_n = g + V * V * kappa * cant
+    # reciprocals once: a division costs ~5 multiplications and the contact loop runs 8 times
+    inv_v = 1.0 / V
+    inv_r0 = 1.0 / p[P_R0]
+    lam_r0 = p[P_LAM] * inv_r0
+    ps_krz = p[P_PS] / p[P_KRZ]
+    return (V, kappa, cant, theta_w, a_nc, g_n, inv_v, inv_r0, lam_r0, ps_krz, math.cos(theta_w),
+            math.sin(theta_w))  # fmt: skip
+
+
+@njit(**JIT)
+def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slope, wind_t0,
+             wind_dt, wind_along, wind_vert, aero_tab, wheel, work, aero_out):  # fmt: skip
+    """:func:`rhs` with the per-call constants ``cc`` of :func:`call_constants` (the form the
+    integrator calls four times per step)."""
+    V, kappa, _, theta_w, a_nc, g_n, inv_v, inv_r0, lam_r0, ps_krz, cos_w, sin_w = cc
     n = N_DOF
     gf = work[WORK_GF : WORK_GF + n]
     for i in range(n):
         gf[i] = 0.0
-    g = p[P_G]
-    a_nc = V * V * kappa - g * cant  # lateral specific load in the track plane (spec §1.1)
-    g_n = g + V * V * kappa * cant
     pdelta = p[S_PDELTA] != 0.0
     lw, lc, dp, ds = p[P_LW], p[P_LC], p[P_DP], p[P_DS]
     htp, hts, hcs = p[P_HTP], p[P_HTS], p[P_HCS]
@@ -599,11 +625,6 @@ def rhs(
     rv = work[WORK_RV : WORK_RV + 4]
     rs = work[WORK_RS : WORK_RS + 4]
     s_car = s_car0 + V * (t - t0)
-    # reciprocals once: a division costs ~5 multiplications and the contact loop runs 8 times
-    inv_v = 1.0 / V
-    inv_r0 = 1.0 / p[P_R0]
-    lam_r0 = p[P_LAM] * inv_r0
-    ps_krz = p[P_PS] / p[P_KRZ]
     mw = p[P_MW]
     cp = contact_params(p)
     kin = (V, kappa, inv_v, inv_r0, lam_r0, ps_krz)
@@ -637,7 +658,7 @@ def rhs(
         gf[it + BZ] -= mt * g_n
     mc = p[P_MC]
     ua, uv = wind_sample(t, wind_t0, wind_dt, wind_along, wind_vert)
-    fd, fl_, mov, yaw = aero_loads(p, V, ua, uv, theta_w, aero_tab)
+    fd, fl_, mov, yaw = aero_loads(p, V, ua, uv, theta_w, cos_w, sin_w, aero_tab)
     aero_out[A_FD] = fd
     aero_out[A_FL] = fl_
     aero_out[A_MOV] = mov

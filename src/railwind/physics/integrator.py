@@ -23,7 +23,8 @@ from railwind.physics.equations import (
     N_WORK,
     W_LIFT,
     W_N,
-    rhs,
+    call_constants,
+    rhs_core,
 )
 from railwind.physics.params import P_HF
 
@@ -106,11 +107,11 @@ def rk4_integrate(
     status = STATUS_OK
     step = 0
     hf = p[P_HF]
+    cc = call_constants(p, V, kappa, cant, theta_w)
     for step in range(n_steps + 1):
         t = t_start + step * dt
-        rhs(t, x, k1, p, minv, V, kappa, cant, s_car0, t_start, irr_s0, irr_ds, irr_val,
-            irr_slope, wind_t0, wind_dt, wind_along, wind_vert, theta_w, aero_tab, wheel, work,
-            aero)  # fmt: skip
+        rhs_core(t, x, k1, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
+                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, wheel, work, aero)  # fmt: skip
         status = check_outcome(t, x, k1, wheel, events, dt, hf)
         if step % record_every == 0:
             record_row(rows, x, wheel, aero, record_state, out_x, out_wheel, out_aero)
@@ -123,19 +124,19 @@ def rk4_integrate(
         # --- one classical RK4 step ---
         for i in range(n):
             xt[i] = x[i] + h2 * k1[i]
-        rhs(t + h2, xt, k2, p, minv, V, kappa, cant, s_car0, t_start, irr_s0, irr_ds, irr_val,
-            irr_slope, wind_t0, wind_dt, wind_along, wind_vert, theta_w, aero_tab,
-            scratch_wheel, work, scratch_aero)  # fmt: skip
+        rhs_core(t + h2, xt, k2, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
+                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel, work,
+                 scratch_aero)  # fmt: skip
         for i in range(n):
             xt[i] = x[i] + h2 * k2[i]
-        rhs(t + h2, xt, k3, p, minv, V, kappa, cant, s_car0, t_start, irr_s0, irr_ds, irr_val,
-            irr_slope, wind_t0, wind_dt, wind_along, wind_vert, theta_w, aero_tab,
-            scratch_wheel, work, scratch_aero)  # fmt: skip
+        rhs_core(t + h2, xt, k3, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
+                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel, work,
+                 scratch_aero)  # fmt: skip
         for i in range(n):
             xt[i] = x[i] + dt * k3[i]
-        rhs(t + dt, xt, k4, p, minv, V, kappa, cant, s_car0, t_start, irr_s0, irr_ds, irr_val,
-            irr_slope, wind_t0, wind_dt, wind_along, wind_vert, theta_w, aero_tab,
-            scratch_wheel, work, scratch_aero)  # fmt: skip
+        rhs_core(t + dt, xt, k4, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
+                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel, work,
+                 scratch_aero)  # fmt: skip
         for i in range(n):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return status, step, rows
