@@ -54,6 +54,7 @@ from railwind.physics.dofs import (
     WZ,
 )
 from railwind.physics.equations import (
+    _DEG,
     A_FD,
     A_FL,
     A_MOV,
@@ -68,18 +69,12 @@ from railwind.physics.equations import (
     W_N,
     W_P,
     W_Q,
-    WHEELSET_AXLE_SIGN_A,
-    WHEELSET_BOGIE_A,
-    WHEELSET_BOGIE_SIGN_A,
+    WIND_PAPER,
     _point,
-    aero_loads,
-    aero_params,
     bump_stop_force,
     call_constants,
-    contact_params,
     unit_loads,
     wheelset_loads,
-    wind_sample,
 )
 from railwind.physics.integrator import (
     DIVERGED_ACC,
@@ -101,43 +96,109 @@ from railwind.physics.integrator import (
 )
 from railwind.physics.params import (
     N_PARAMS,
+    P_A,
+    P_AREF_D,
+    P_AREF_L,
+    P_AREF_M,
     P_BS_GAP,
     P_BS_K,
+    P_CH,
     P_CPX,
     P_CPY,
     P_CPZ,
+    P_CRZ,
     P_CSX,
     P_CSY,
     P_CSZ,
+    P_DELTA0,
+    P_DF,
     P_DP,
     P_DS,
+    P_F11,
+    P_F12,
+    P_F22,
+    P_F33,
     P_HCS,
     P_HF,
     P_HTP,
     P_HTS,
+    P_IWY,
+    P_KF,
     P_KPX,
     P_KPY,
     P_KPZ,
+    P_KRZ,
     P_KSX,
     P_KSY,
     P_KSZ,
+    P_LAM,
     P_LC,
     P_LW,
     P_MC,
     P_MT,
+    P_MU,
     P_MW,
+    P_PS,
+    P_R0,
+    P_RHO,
     P_S0P,
     P_S0S,
     S_BUMP,
     S_CONTACT,
     S_CREEP,
+    S_CREEPV,
     S_FLANGE,
     S_GYRO,
     S_PDELTA,
+    S_WINDMODE,
+    S_WINDTO,
 )
 from railwind.physics.simulator import V_MIN_MS, Chunk, Simulator
 
 JIT_BATCH = dict(JIT, nogil=True)
+
+# Lanes per block: the arena of a block is one flat array in which row r of lane v sits at
+# r * W + v. With W a compile-time constant every access of a loop is a constant offset from
+# one base pointer, so LLVM proves the rows independent and vectorises without runtime alias
+# checks (with a (rows, n) array of run-time stride it gave up: too many checks).
+W = 8
+# Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
+# generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
+R_XS = 0
+R_K1 = R_XS + N_STATE
+R_K2 = R_K1 + N_STATE
+R_K3 = R_K2 + N_STATE
+R_K4 = R_K3 + N_STATE
+R_X = R_K4 + N_STATE
+R_DX = R_X + N_STATE
+R_GF = R_DX + N_STATE
+R_P = R_GF + N_DOF
+R_MINV = R_P + N_PARAMS
+R_CC = R_MINV + N_DOF
+R_RAIL = R_CC + 12
+R_AER = R_RAIL + 32
+R_WHEEL = R_AER + N_AERO  # wheel row r, wheel k at R_WHEEL + 8 r + k
+R_EV = R_WHEEL + 8 * N_WHEEL_ROWS
+R_LANE = R_EV + N_EVENTS
+# per-lane scalars
+(
+    L_T,
+    L_T0,
+    L_SCAR0,
+    L_IRR_S0,
+    L_IRR_DS,
+    L_IRR_N,
+    L_IRR_IDX,
+    L_WIND_T0,
+    L_WIND_DT,
+    L_WIND_N,
+    L_ACTIVE,
+    L_SANE,
+    L_STATUS,
+    L_AERO_K,
+    L_TPREV,
+) = range(R_LANE, R_LANE + 15)
+N_ROWS = R_LANE + 15
 # Rows of the per-lane call constants (railwind.physics.equations.call_constants).
 N_CC = 12
 CC_V, CC_KAPPA, CC_THETA, CC_ANC, CC_GN = 0, 1, 3, 4, 5
@@ -148,381 +209,622 @@ _ACC_LIMIT = np.where(IS_ANGLE, 10.0 * DIVERGED_ACC, DIVERGED_ACC)
 
 
 @njit(**JIT_INLINE)
-def _hermite_channel(val, slope, v, c, i, last, basis, fill, before, inside):
-    """Value and slope of rail channel ``c`` of lane ``v`` (see :func:`hermite_lane`)."""
-    h01, h10, h11, d01, d10, d11 = basis
-    y0 = val[v, c, i]
-    dy = val[v, c, i + 1] - y0
-    m0 = slope[v, c, i]
-    m1 = slope[v, c, i + 1]
-    yi = y0 + h01 * dy + h10 * m0 + h11 * m1
-    si = d01 * dy + d10 * m0 + d11 * m1
-    y_out = fill if before else (yi if inside else val[v, c, last])
-    s_out = fill if before else (si if inside else 0.0)
-    return y_out, s_out
+def ix(row, v):
+    """Index of row ``row``, lane ``v`` in a block's arena."""
+    return row * W + v
+
+
+@njit(**JIT_BATCH)
+def batch_aero(a, lane0, wind_along, wind_vert, tab):
+    """equations.wind_sample and aero_loads for every lane at its time (row L_T), split into
+    vectorised loops (interpolation, dynamic pressure, table interpolation) around a scalar
+    loop with the scalar libm ``atan2``; the same operations as the scalar kernel.
+
+    Scratch: the rows A_FD, A_FL, A_MOV hold v_x, v_y, q until the loads overwrite them."""
+    for v in range(W):
+        u_t = (a[ix(L_T, v)] - a[ix(L_WIND_T0, v)]) / a[ix(L_WIND_DT, v)]
+        nw = int(a[ix(L_WIND_N, v)])
+        first = u_t <= 0.0
+        last = u_t >= nw - 1
+        kw = int(u_t) if (not first) & (not last) else 0
+        fw = u_t - kw
+        row = lane0 + v
+        a0, a1, w0, w1 = (
+            wind_along[row, kw],
+            wind_along[row, kw + 1],
+            wind_vert[row, kw],
+            wind_vert[row, kw + 1],
+        )
+        ua_in = a0 + fw * (a1 - a0)
+        uv_in = w0 + fw * (w1 - w0)
+        ua = wind_along[row, 0] if first else (wind_along[row, nw - 1] if last else ua_in)
+        uv = wind_vert[row, 0] if first else (wind_vert[row, nw - 1] if last else uv_in)
+        rho = a[ix(R_P + P_RHO, v)]
+        vx = ua * a[ix(R_CC + CC_COS, v)] - a[ix(R_CC + CC_V, v)]
+        vy = ua * a[ix(R_CC + CC_SIN, v)]
+        q_rel = 0.5 * rho * (vx * vx + vy * vy + uv * uv)
+        q_paper = 0.5 * rho * (ua * ua + uv * uv)
+        paper = int(a[ix(R_P + S_WINDMODE, v)]) == WIND_PAPER
+        a[ix(R_AER + A_WIND, v)] = ua
+        a[ix(R_AER + A_FD, v)], a[ix(R_AER + A_FL, v)] = vx, vy
+        a[ix(R_AER + A_MOV, v)] = q_paper if paper else q_rel
+    for v in range(W):  # atan2 does not vectorise without a vector libm: scalar, the scalar libm
+        if int(a[ix(R_P + S_WINDMODE, v)]) == WIND_PAPER:
+            yaw = a[ix(R_CC + CC_THETA, v)] * _DEG
+        else:
+            yaw = math.atan2(a[ix(R_AER + A_FL, v)], -a[ix(R_AER + A_FD, v)]) * _DEG
+            if yaw < 0.0:
+                yaw = -yaw
+        a[ix(R_AER + A_YAW, v)] = yaw
+    n = tab.shape[1]
+    for v in range(W):
+        a[ix(L_AERO_K, v)] = 0.0
+    for j in range(1, n - 1):  # the table interval: the count of the nodes below the angle
+        for v in range(W):
+            yaw = a[ix(R_AER + A_YAW, v)]
+            ang = 180.0 - yaw if yaw > 90.0 else yaw
+            a[ix(L_AERO_K, v)] += 1.0 if tab[0, j] < ang else 0.0
+    for v in range(W):
+        yaw = a[ix(R_AER + A_YAW, v)]
+        ang = 180.0 - yaw if yaw > 90.0 else yaw
+        cd, cl, cm = _aero_coefficients_lane(ang, int(a[ix(L_AERO_K, v)]), tab)
+        q = a[ix(R_AER + A_MOV, v)]
+        sgn = a[ix(R_P + S_WINDTO, v)]
+        a[ix(R_AER + A_FD, v)] = sgn * q * cd * a[ix(R_P + P_AREF_D, v)]
+        a[ix(R_AER + A_FL, v)] = q * cl * a[ix(R_P + P_AREF_L, v)]
+        a[ix(R_AER + A_MOV, v)] = sgn * q * cm * a[ix(R_P + P_AREF_M, v)]
 
 
 @njit(**JIT_INLINE)
-def hermite_lane(s0, ds, nn, val, slope, v, s):
-    """:func:`railwind.physics.irregularities.hermite_eval` for profile ``v`` of (n_profiles,
-    4, M) node arrays with ``nn`` valid nodes, written with selects: the same operations on the in-range
-    branch, the same fill (0, or NaN for a NaN arc length) before the start and the same hold
-    beyond the end. Returns y_rL, y_rR, z_rL, z_rR [m] and their slopes [m/m]."""
+def _aero_coefficients_lane(ang, k, tab):
+    """equations.aero_coefficients with the interval ``k`` found by counting, as selects."""
+    n = tab.shape[1]
+    below = ang <= tab[0, 0]
+    above = ang >= tab[0, n - 1]
+    h = tab[0, k + 1] - tab[0, k]
+    f = (ang - tab[0, k]) / h
+    h00 = (1.0 + 2.0 * f) * (1.0 - f) * (1.0 - f)
+    h10 = f * (1.0 - f) * (1.0 - f) * h
+    h01 = f * f * (3.0 - 2.0 * f)
+    h11 = f * f * (f - 1.0) * h
+    cd = h00 * tab[1, k] + h10 * tab[4, k] + h01 * tab[1, k + 1] + h11 * tab[4, k + 1]
+    cl = h00 * tab[2, k] + h10 * tab[5, k] + h01 * tab[2, k + 1] + h11 * tab[5, k + 1]
+    cm = h00 * tab[3, k] + h10 * tab[6, k] + h01 * tab[3, k + 1] + h11 * tab[6, k + 1]
+    cd = tab[1, 0] if below else (tab[1, n - 1] if above else cd)
+    cl = tab[2, 0] if below else (tab[2, n - 1] if above else cl)
+    cm = tab[3, 0] if below else (tab[3, n - 1] if above else cm)
+    return cd, cl, cm
+
+
+@njit(**JIT_INLINE)
+def _rails(a, v, r, irr, pi, nn, s0, ds, s):
+    """railwind.physics.irregularities.hermite_eval for lane ``v`` at arc length ``s`` [m] on
+    profile ``pi`` of ``irr`` (n_profiles, M, 8): node j holds the four channel values then
+    their slopes, so one lane's lookup reads two contiguous runs instead of sixteen rows. The
+    same operations and rules (zero fill before the start, NaN for NaN, hold at the end);
+    writes rows ``r .. r + 7`` (values, then slopes)."""
     inv_ds = 1.0 / ds
     x = (s - s0) * inv_ds
-    inside = (x >= 0.0) & (x < nn - 1)
-    xc = x if inside else 0.0  # a valid node index for every lane: the gathers stay in bounds
-    i = int(xc)
-    t = xc - i
+    if not x >= 0.0:  # before the start, or NaN
+        fill = x if x != x else 0.0
+        for c in range(N_RAIL):
+            a[ix(r + c, v)] = fill
+        return
+    if x >= nn - 1:  # hold the last value beyond the end
+        for c in range(4):
+            a[ix(r + c, v)] = irr[pi, nn - 1, c]
+            a[ix(r + 4 + c, v)] = 0.0
+        return
+    i = int(x)
+    t = x - i
     t2 = t * t
-    # Hermite basis (h10, h11 carry the ds factor) and its derivative d/ds, as hermite_eval
-    basis = (
-        t2 * (3.0 - 2.0 * t),
-        (t2 * t - 2.0 * t2 + t) * ds,
-        (t2 * t - t2) * ds,
-        6.0 * (t - t2) * inv_ds,
-        3.0 * t2 - 4.0 * t + 1.0,
-        3.0 * t2 - 2.0 * t,
+    h01 = t2 * (3.0 - 2.0 * t)
+    h10 = (t2 * t - 2.0 * t2 + t) * ds
+    h11 = (t2 * t - t2) * ds
+    d01 = 6.0 * (t - t2) * inv_ds
+    d10 = 3.0 * t2 - 4.0 * t + 1.0
+    d11 = 3.0 * t2 - 2.0 * t
+    for c in range(4):
+        y0 = irr[pi, i, c]
+        dy = irr[pi, i + 1, c] - y0
+        m0 = irr[pi, i, 4 + c]
+        m1 = irr[pi, i + 1, 4 + c]
+        a[ix(r + c, v)] = y0 + h01 * dy + h10 * m0 + h11 * m1
+        a[ix(r + 4 + c, v)] = d01 * dy + d10 * m0 + d11 * m1
+
+
+@njit(**JIT_BATCH)
+def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
+    """Rail irregularities under every wheelset and the aerodynamic loads of each lane of the
+    block arena ``a`` at its time (row L_T); both depend on time only. ``lane0`` is the block's
+    first lane in the (n, Mw) wind arrays.
+
+    The rails are looked up lane by lane (scalar loads): vectorised, the lookups are gathers,
+    and with the microcode mitigation of gather data sampling ("Downfall") on these Xeons a
+    gather costs more than its scalar loads."""
+    for v in range(W):
+        nn = int(a[ix(L_IRR_N, v)])
+        pi = int(a[ix(L_IRR_IDX, v)])
+        s0, ds = a[ix(L_IRR_S0, v)], a[ix(L_IRR_DS, v)]
+        s_car = a[ix(L_SCAR0, v)] + a[ix(R_CC + CC_V, v)] * (a[ix(L_T, v)] - a[ix(L_T0, v)])
+        lc, lw = a[ix(R_P + P_LC, v)], a[ix(R_P + P_LW, v)]
+        for iw in range(4):
+            s_i = 1.0 - 2.0 * (iw // 2)  # dofs.WHEELSET_BOGIE_SIGN
+            s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
+            _rails(a, v, R_RAIL + N_RAIL * iw, irr, pi, nn, s0, ds, s_car + s_i * lc + s_j * lw)
+    batch_aero(a, lane0, wind_along, wind_vert, aero_tab)
+
+
+@njit(**JIT_INLINE)
+def _body(a, b, v):
+    """(y, z, phi, theta, psi) and rates of body block ``b`` of lane ``v`` (derivative input)."""
+    x, r = R_X + b, R_X + N_DOF + b
+    return (
+        a[ix(x + BY, v)],
+        a[ix(x + BZ, v)],
+        a[ix(x + BPHI, v)],
+        a[ix(x + BTHETA, v)],
+        a[ix(x + BPSI, v)],
+        a[ix(r + BY, v)],
+        a[ix(r + BZ, v)],
+        a[ix(r + BPHI, v)],
+        a[ix(r + BTHETA, v)],
+        a[ix(r + BPSI, v)],
     )
-    fill = x if x != x else 0.0
-    before = not x >= 0.0
-    last = nn - 1
-    y0, s0_ = _hermite_channel(val, slope, v, 0, i, last, basis, fill, before, inside)
-    y1, s1 = _hermite_channel(val, slope, v, 1, i, last, basis, fill, before, inside)
-    y2, s2 = _hermite_channel(val, slope, v, 2, i, last, basis, fill, before, inside)
-    y3, s3 = _hermite_channel(val, slope, v, 3, i, last, basis, fill, before, inside)
-    return y0, y1, y2, y3, s0_, s1, s2, s3
-
-
-@njit(**JIT_BATCH)
-def batch_inputs(T, lanes, P, CC, aero_tab, RAIL, AER):
-    """Rail irregularities under every wheelset (``RAIL`` (32, n)) and the aerodynamic loads
-    (``AER`` (5, n)) of each lane at its time ``T`` [s]; they depend on time only.
-
-    ``lanes`` is the tuple of per-lane inputs of :func:`rk4_batch`.
-    """
-    t0, s_car0, irr_s0, irr_ds, irr_n, irr_idx, irr_val, irr_slope, wind_t0, wind_dt, wind_n, wa, wv = lanes
-    n = T.shape[0]
-    for iw in range(4):
-        s_i = float(WHEELSET_BOGIE_SIGN_A[iw])
-        s_j = float(WHEELSET_AXLE_SIGN_A[iw])
-        r = N_RAIL * iw
-        for v in range(n):
-            s_car = s_car0[v] + CC[CC_V, v] * (T[v] - t0[v])
-            rail = hermite_lane(irr_s0[v], irr_ds[v], irr_n[v], irr_val, irr_slope, irr_idx[v],
-                                s_car + s_i * P[P_LC, v] + s_j * P[P_LW, v])  # fmt: skip
-            for c in range(N_RAIL):
-                RAIL[r + c, v] = rail[c]
-    # atan2 and the table search do not vectorise: a scalar loop with the scalar libm
-    for v in range(n):
-        nw = wind_n[v]
-        ua, uv = wind_sample(T[v], wind_t0[v], wind_dt[v], wa[v, :nw], wv[v, :nw])
-        fd, fl, mov, yaw = aero_loads(aero_params(P, v), CC[CC_V, v], ua, uv, CC[CC_THETA, v],
-                                      CC[CC_COS, v], CC[CC_SIN, v], aero_tab)  # fmt: skip
-        AER[A_FD, v], AER[A_FL, v], AER[A_MOV, v], AER[A_WIND, v], AER[A_YAW, v] = fd, fl, mov, ua, yaw
 
 
 @njit(**JIT_INLINE)
-def _body(X, b, v):
-    """(y, z, phi, theta, psi) and rates of the body block ``b`` of lane ``v``."""
-    r = N_DOF + b
-    return (X[b + BY, v], X[b + BZ, v], X[b + BPHI, v], X[b + BTHETA, v], X[b + BPSI, v],
-            X[r + BY, v], X[r + BZ, v], X[r + BPHI, v], X[r + BTHETA, v], X[r + BPSI, v])  # fmt: skip
-
-
-@njit(**JIT_INLINE)
-def _wheelset(X, b, v):
+def _wheelset(a, b, v):
     """The wheelset block ``b`` of lane ``v`` in the form of :func:`_body` (theta = 0)."""
-    r = N_DOF + b
-    return (X[b + WY, v], X[b + WZ, v], X[b + WPHI, v], 0.0, X[b + WPSI, v],
-            X[r + WY, v], X[r + WZ, v], X[r + WPHI, v], 0.0, X[r + WPSI, v])  # fmt: skip
+    x, r = R_X + b, R_X + N_DOF + b
+    return (
+        a[ix(x + WY, v)],
+        a[ix(x + WZ, v)],
+        a[ix(x + WPHI, v)],
+        0.0,
+        a[ix(x + WPSI, v)],
+        a[ix(r + WY, v)],
+        a[ix(r + WZ, v)],
+        a[ix(r + WPHI, v)],
+        0.0,
+        a[ix(r + WPSI, v)],
+    )
 
 
 @njit(**JIT_BATCH)
-def batch_suspension(X, GF, P, CC):
-    """Zero ``GF`` (31, n) and add the primary and secondary units and the bump stops, in the
-    order of :func:`railwind.physics.equations.rhs_core` (the same sums, the same bits)."""
-    n = X.shape[1]
+def batch_suspension(a):
+    """Zero the generalised forces and add the primary and secondary units and the bump stops,
+    in the order of :func:`railwind.physics.equations.rhs_core` (the same sums, the same bits)."""
     for r in range(N_DOF):
-        for v in range(n):
-            GF[r, v] = 0.0
+        for v in range(W):
+            a[ix(R_GF + r, v)] = 0.0
     for iw in range(4):
         b = W0 + 4 * iw
-        it = T0 + 5 * WHEELSET_BOGIE_A[iw]
-        s_j = float(WHEELSET_AXLE_SIGN_A[iw])
+        # the dofs sign tables as arithmetic: a load from a global array hides that the
+        # block index is >= 0 and numba's index wraparound then blocks the vectoriser
+        it = T0 + 5 * (iw // 2)  # dofs.WHEELSET_BOGIE
+        s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
         for side in range(2):
             sg = 1.0 - 2.0 * side
-            for v in range(n):
-                dp = P[P_DP, v]
+            for v in range(W):
+                dp = a[ix(R_P + P_DP, v)]
                 fy, fz, ma_x, _, ma_z, mb_x, mb_y, mb_z = unit_loads(
-                    _wheelset(X, b, v), _body(X, it, v), (0.0, sg * dp, 0.0),
-                    (s_j * P[P_LW, v], sg * dp, -P[P_HTP, v]),
-                    (P[P_KPX, v], P[P_KPY, v], P[P_KPZ, v], P[P_CPX, v], P[P_CPY, v], P[P_CPZ, v]),
-                    P[P_S0P, v], CC[CC_KAPPA, v], P[S_PDELTA, v] != 0.0,
-                )  # fmt: skip
-                GF[b + WY, v] += fy
-                GF[b + WZ, v] += fz
-                GF[b + WPHI, v] += ma_x
-                GF[b + WPSI, v] += ma_z
-                _add_to_upper(GF, it, v, fy, fz, mb_x, mb_y, mb_z)
+                    _wheelset(a, b, v),
+                    _body(a, it, v),
+                    (0.0, sg * dp, 0.0),
+                    (s_j * a[ix(R_P + P_LW, v)], sg * dp, -a[ix(R_P + P_HTP, v)]),
+                    (
+                        a[ix(R_P + P_KPX, v)],
+                        a[ix(R_P + P_KPY, v)],
+                        a[ix(R_P + P_KPZ, v)],
+                        a[ix(R_P + P_CPX, v)],
+                        a[ix(R_P + P_CPY, v)],
+                        a[ix(R_P + P_CPZ, v)],
+                    ),
+                    a[ix(R_P + P_S0P, v)],
+                    a[ix(R_CC + CC_KAPPA, v)],
+                    a[ix(R_P + S_PDELTA, v)] != 0.0,
+                )
+                g = R_GF + b
+                a[ix(g + WY, v)] += fy
+                a[ix(g + WZ, v)] += fz
+                a[ix(g + WPHI, v)] += ma_x
+                a[ix(g + WPSI, v)] += ma_z
+                _add_to_upper(a, R_GF + it, v, fy, fz, mb_x, mb_y, mb_z)
     for ib in range(2):
         s_i = 1.0 if ib == 0 else -1.0
         it = T0 + 5 * ib
         for side in range(2):
             sg = 1.0 - 2.0 * side
-            for v in range(n):
-                ds = P[P_DS, v]
+            for v in range(W):
+                ds = a[ix(R_P + P_DS, v)]
                 fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = unit_loads(
-                    _body(X, it, v), _body(X, C0, v), (0.0, sg * ds, P[P_HTS, v]),
-                    (s_i * P[P_LC, v], sg * ds, -P[P_HCS, v]),
-                    (P[P_KSX, v], P[P_KSY, v], P[P_KSZ, v], P[P_CSX, v], P[P_CSY, v], P[P_CSZ, v]),
-                    P[P_S0S, v], CC[CC_KAPPA, v], P[S_PDELTA, v] != 0.0,
-                )  # fmt: skip
-                GF[it + BY, v] += fy
-                GF[it + BZ, v] += fz
-                GF[it + BPHI, v] += ma_x
-                GF[it + BTHETA, v] += ma_y
-                GF[it + BPSI, v] += ma_z
-                _add_to_upper(GF, C0, v, fy, fz, mb_x, mb_y, mb_z)
-        for v in range(n):
-            _bump_stop_lane(X, GF, P, CC, it, s_i, v)
+                    _body(a, it, v),
+                    _body(a, C0, v),
+                    (0.0, sg * ds, a[ix(R_P + P_HTS, v)]),
+                    (s_i * a[ix(R_P + P_LC, v)], sg * ds, -a[ix(R_P + P_HCS, v)]),
+                    (
+                        a[ix(R_P + P_KSX, v)],
+                        a[ix(R_P + P_KSY, v)],
+                        a[ix(R_P + P_KSZ, v)],
+                        a[ix(R_P + P_CSX, v)],
+                        a[ix(R_P + P_CSY, v)],
+                        a[ix(R_P + P_CSZ, v)],
+                    ),
+                    a[ix(R_P + P_S0S, v)],
+                    a[ix(R_CC + CC_KAPPA, v)],
+                    a[ix(R_P + S_PDELTA, v)] != 0.0,
+                )
+                g = R_GF + it
+                a[ix(g + BY, v)] += fy
+                a[ix(g + BZ, v)] += fz
+                a[ix(g + BPHI, v)] += ma_x
+                a[ix(g + BTHETA, v)] += ma_y
+                a[ix(g + BPSI, v)] += ma_z
+                _add_to_upper(a, R_GF + C0, v, fy, fz, mb_x, mb_y, mb_z)
+        for v in range(W):
+            _bump_stop_lane(a, it, s_i, v)
 
 
 @njit(**JIT_INLINE)
-def _add_to_upper(GF, ib, v, fy, fz, mb_x, mb_y, mb_z):
+def _add_to_upper(a, g, v, fy, fz, mb_x, mb_y, mb_z):
     """The upper body's share of a unit (it receives -f), as in equations._add_unit."""
-    GF[ib + BY, v] -= fy
-    GF[ib + BZ, v] -= fz
-    GF[ib + BPHI, v] += mb_x
-    GF[ib + BTHETA, v] += mb_y
-    GF[ib + BPSI, v] -= mb_z
+    a[ix(g + BY, v)] -= fy
+    a[ix(g + BZ, v)] -= fz
+    a[ix(g + BPHI, v)] += mb_x
+    a[ix(g + BTHETA, v)] += mb_y
+    a[ix(g + BPSI, v)] -= mb_z
 
 
 @njit(**JIT_INLINE)
-def _bump_stop_lane(X, GF, P, CC, it, s_i, v):
+def _bump_stop_lane(a, it, s_i, v):
     """equations._add_bump_stop for lane ``v``, branch-free: a lane without a bump stop or
     inside the dead band keeps its sums untouched (not even + 0.0, which turns -0.0 into 0.0)."""
-    hts, hcs, lc, kappa = P[P_HTS, v], P[P_HCS, v], P[P_LC, v], CC[CC_KAPPA, v]
-    _, dty, _ = _point(X[it + BY, v], X[it + BZ, v], X[it + BPHI, v], X[it + BTHETA, v],
-                       X[it + BPSI, v], 0.0, 0.0, hts, kappa)  # fmt: skip
-    _, dcy, _ = _point(X[C0 + BY, v], X[C0 + BZ, v], X[C0 + BPHI, v], X[C0 + BTHETA, v],
-                       X[C0 + BPSI, v], s_i * lc, 0.0, -hcs, kappa)  # fmt: skip
-    f = bump_stop_force(dty, dcy, P[P_BS_GAP, v], P[P_BS_K, v])
-    on = (P[S_BUMP, v] != 0.0) & (f != 0.0)
-    g0, g1, g2, g3 = GF[it + BY, v], GF[it + BPHI, v], GF[C0 + BY, v], GF[C0 + BPHI, v]
-    g4 = GF[C0 + BPSI, v]
-    GF[it + BY, v] = g0 + f if on else g0
-    GF[it + BPHI, v] = g1 + -hts * f if on else g1
-    GF[C0 + BY, v] = g2 - f if on else g2
-    GF[C0 + BPHI, v] = g3 - hcs * f if on else g3
-    GF[C0 + BPSI, v] = g4 - s_i * lc * f if on else g4
+    hts, hcs, lc, kappa = (
+        a[ix(R_P + P_HTS, v)],
+        a[ix(R_P + P_HCS, v)],
+        a[ix(R_P + P_LC, v)],
+        a[ix(R_CC + CC_KAPPA, v)],
+    )
+    bt, bc = _body(a, it, v), _body(a, C0, v)
+    _, dty, _ = _point(bt[0], bt[1], bt[2], bt[3], bt[4], 0.0, 0.0, hts, kappa)
+    _, dcy, _ = _point(bc[0], bc[1], bc[2], bc[3], bc[4], s_i * lc, 0.0, -hcs, kappa)
+    f = bump_stop_force(dty, dcy, a[ix(R_P + P_BS_GAP, v)], a[ix(R_P + P_BS_K, v)])
+    on = (a[ix(R_P + S_BUMP, v)] != 0.0) & (f != 0.0)
+    gt, gc = R_GF + it, R_GF + C0
+    g0, g1, g2 = a[ix(gt + BY, v)], a[ix(gt + BPHI, v)], a[ix(gc + BY, v)]
+    g3, g4 = a[ix(gc + BPHI, v)], a[ix(gc + BPSI, v)]
+    a[ix(gt + BY, v)] = g0 + f if on else g0
+    a[ix(gt + BPHI, v)] = g1 + -hts * f if on else g1
+    a[ix(gc + BY, v)] = g2 - f if on else g2
+    a[ix(gc + BPHI, v)] = g3 - hcs * f if on else g3
+    a[ix(gc + BPSI, v)] = g4 - s_i * lc * f if on else g4
+
+
+@njit(**JIT_INLINE)
+def _contact_params(a, v):
+    """equations.contact_params of lane ``v``."""
+    return (
+        a[ix(R_P + P_R0, v)],
+        a[ix(R_P + P_A, v)],
+        a[ix(R_P + P_LAM, v)],
+        a[ix(R_P + P_MU, v)],
+        a[ix(R_P + P_F11, v)],
+        a[ix(R_P + P_F12, v)],
+        a[ix(R_P + P_F22, v)],
+        a[ix(R_P + P_F33, v)],
+        a[ix(R_P + P_DELTA0, v)],
+        a[ix(R_P + P_CH, v)],
+        a[ix(R_P + P_PS, v)],
+        a[ix(R_P + P_KRZ, v)],
+        a[ix(R_P + P_CRZ, v)],
+        a[ix(R_P + P_KF, v)],
+        a[ix(R_P + P_DF, v)],
+        a[ix(R_P + S_CREEPV, v)],
+        a[ix(R_P + P_IWY, v)],
+    )
 
 
 @njit(**JIT_BATCH)
-def batch_contact(X, GF, P, CC, RAIL, WHEEL):
-    """Add the wheel-rail loads of every wheelset and write the wheel quantities ``WHEEL``
-    (5, 8, n) of each lane, as the contact loop of equations.rhs_core."""
-    n = X.shape[1]
+def batch_contact(a):
+    """Add the wheel-rail loads of every wheelset and write the wheel quantities of each lane,
+    as the contact loop of equations.rhs_core."""
     for iw in range(4):
         b = W0 + 4 * iw
-        r = N_RAIL * iw
+        r = R_RAIL + N_RAIL * iw
         k = 2 * iw
-        for v in range(n):
-            q = (X[b + WY, v], X[b + WZ, v], X[b + WPHI, v], X[b + WPSI, v], X[N_DOF + b + WY, v],
-                 X[N_DOF + b + WZ, v], X[N_DOF + b + WPHI, v], X[N_DOF + b + WPSI, v])  # fmt: skip
-            rail = (RAIL[r, v], RAIL[r + 1, v], RAIL[r + 2, v], RAIL[r + 3, v], RAIL[r + 4, v],
-                    RAIL[r + 5, v], RAIL[r + 6, v], RAIL[r + 7, v])  # fmt: skip
-            kin = (CC[CC_V, v], CC[CC_KAPPA, v], CC[CC_INV_V, v], CC[CC_INV_R0, v],
-                   CC[CC_LAM_R0, v], CC[CC_PS_KRZ, v])  # fmt: skip
+        for v in range(W):
+            x, xd = R_X + b, R_X + N_DOF + b
+            q = (
+                a[ix(x + WY, v)],
+                a[ix(x + WZ, v)],
+                a[ix(x + WPHI, v)],
+                a[ix(x + WPSI, v)],
+                a[ix(xd + WY, v)],
+                a[ix(xd + WZ, v)],
+                a[ix(xd + WPHI, v)],
+                a[ix(xd + WPSI, v)],
+            )
+            rail = (
+                a[ix(r, v)],
+                a[ix(r + 1, v)],
+                a[ix(r + 2, v)],
+                a[ix(r + 3, v)],
+                a[ix(r + 4, v)],
+                a[ix(r + 5, v)],
+                a[ix(r + 6, v)],
+                a[ix(r + 7, v)],
+            )
+            c = R_CC
+            kin = (
+                a[ix(c + CC_V, v)],
+                a[ix(c + CC_KAPPA, v)],
+                a[ix(c + CC_INV_V, v)],
+                a[ix(c + CC_INV_R0, v)],
+                a[ix(c + CC_LAM_R0, v)],
+                a[ix(c + CC_PS_KRZ, v)],
+            )
             g_y, g_z, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr = wheelset_loads(
-                q, rail, kin, contact_params(P, v), int(P[S_CONTACT, v]), int(P[S_CREEP, v]),
-                P[S_FLANGE, v] != 0.0, P[S_GYRO, v] != 0.0,
-            )  # fmt: skip
-            WHEEL[W_N, k, v], WHEEL[W_N, k + 1, v] = nl, nr
-            WHEEL[W_LIFT, k, v], WHEEL[W_LIFT, k + 1, v] = lift_l, lift_r
-            WHEEL[W_P, k, v], WHEEL[W_P, k + 1, v] = pl, pr
-            WHEEL[W_Q, k, v], WHEEL[W_Q, k + 1, v] = ql, qr
-            WHEEL[W_FLANGE, k, v], WHEEL[W_FLANGE, k + 1, v] = ffl, ffr
-            mw = P[P_MW, v]
-            GF[b + WY, v] += g_y + mw * CC[CC_ANC, v]
-            GF[b + WZ, v] += g_z - mw * CC[CC_GN, v]
-            GF[b + WPHI, v] += g_phi
-            GF[b + WPSI, v] += g_psi
+                q,
+                rail,
+                kin,
+                _contact_params(a, v),
+                int(a[ix(R_P + S_CONTACT, v)]),
+                int(a[ix(R_P + S_CREEP, v)]),
+                a[ix(R_P + S_FLANGE, v)] != 0.0,
+                a[ix(R_P + S_GYRO, v)] != 0.0,
+            )
+            wh = R_WHEEL + k
+            a[ix(wh + 8 * W_N, v)], a[ix(wh + 8 * W_N + 1, v)] = nl, nr
+            a[ix(wh + 8 * W_LIFT, v)], a[ix(wh + 8 * W_LIFT + 1, v)] = lift_l, lift_r
+            a[ix(wh + 8 * W_P, v)], a[ix(wh + 8 * W_P + 1, v)] = pl, pr
+            a[ix(wh + 8 * W_Q, v)], a[ix(wh + 8 * W_Q + 1, v)] = ql, qr
+            a[ix(wh + 8 * W_FLANGE, v)], a[ix(wh + 8 * W_FLANGE + 1, v)] = ffl, ffr
+            mw = a[ix(R_P + P_MW, v)]
+            g = R_GF + b
+            a[ix(g + WY, v)] += g_y + mw * a[ix(c + CC_ANC, v)]
+            a[ix(g + WZ, v)] += g_z - mw * a[ix(c + CC_GN, v)]
+            a[ix(g + WPHI, v)] += g_phi
+            a[ix(g + WPSI, v)] += g_psi
 
 
 @njit(**JIT_BATCH)
-def batch_derivative(X, DX, GF, P, MINV, CC, RAIL, AER, WHEEL):
-    """dx = f(t, x) of every lane (equations.rhs_core), its rail and wind inputs precomputed
-    by :func:`batch_inputs`; writes ``WHEEL``."""
-    n = X.shape[1]
-    batch_suspension(X, GF, P, CC)
-    batch_contact(X, GF, P, CC, RAIL, WHEEL)
+def batch_derivative(a):
+    """dx = f(t, x) of every lane of the block (equations.rhs_core): rows R_X -> R_DX, with the
+    rail and wind inputs of :func:`batch_inputs`; writes the wheel quantities."""
+    batch_suspension(a)
+    batch_contact(a)
     for ib in range(2):
-        it = T0 + 5 * ib
-        for v in range(n):
-            GF[it + BY, v] += P[P_MT, v] * CC[CC_ANC, v]
-            GF[it + BZ, v] -= P[P_MT, v] * CC[CC_GN, v]
-    for v in range(n):
-        mc = P[P_MC, v]
-        GF[C0 + BY, v] += mc * CC[CC_ANC, v] + AER[A_FD, v]
-        GF[C0 + BZ, v] += -mc * CC[CC_GN, v] + AER[A_FL, v]
-        GF[C0 + BPHI, v] -= AER[A_MOV, v]
+        g = R_GF + T0 + 5 * ib
+        for v in range(W):
+            mt = a[ix(R_P + P_MT, v)]
+            a[ix(g + BY, v)] += mt * a[ix(R_CC + CC_ANC, v)]
+            a[ix(g + BZ, v)] -= mt * a[ix(R_CC + CC_GN, v)]
+    g = R_GF + C0
+    for v in range(W):
+        mc = a[ix(R_P + P_MC, v)]
+        a[ix(g + BY, v)] += mc * a[ix(R_CC + CC_ANC, v)] + a[ix(R_AER + A_FD, v)]
+        a[ix(g + BZ, v)] += -mc * a[ix(R_CC + CC_GN, v)] + a[ix(R_AER + A_FL, v)]
+        a[ix(g + BPHI, v)] -= a[ix(R_AER + A_MOV, v)]
     for i in range(N_DOF):
-        for v in range(n):
-            DX[i, v] = X[N_DOF + i, v]
-            DX[N_DOF + i, v] = GF[i, v] * MINV[i, v]
+        for v in range(W):
+            a[ix(R_DX + i, v)] = a[ix(R_X + N_DOF + i, v)]
+            a[ix(R_DX + N_DOF + i, v)] = a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)]
 
 
 @njit(**JIT_BATCH)
-def batch_check(T, X, K1, WHEEL, EV, dt, P, active, status, sane):
-    """:func:`railwind.physics.integrator.check_outcome` for every active lane: the same
-    rules, lift timers and ``EV`` (N_EVENTS, n) updates; writes ``status`` of active lanes."""
-    n = X.shape[1]
-    for v in range(n):
-        sane[v] = True
+def batch_check(a, dt):
+    """:func:`railwind.physics.integrator.check_outcome` for every active lane on the state
+    R_XS with derivative R_K1: the same rules, lift timers and event updates; writes the lane's
+    status row (active lanes only)."""
+    for v in range(W):
+        a[ix(L_SANE, v)] = 1.0
     for i in range(N_STATE):  # the divergence guards, vectorised across lanes
         lim = _ACC_LIMIT[i - N_DOF] if i >= N_DOF else 0.0
-        for v in range(n):
-            xv, kv = X[i, v], K1[i, v]
+        for v in range(W):
+            xv, kv = a[ix(R_XS + i, v)], a[ix(R_K1 + i, v)]
             within = abs(xv) <= DIVERGED_DISP if i < N_DOF else abs(kv) <= lim
-            sane[v] = sane[v] & math.isfinite(xv) & math.isfinite(kv) & within
-    for v in range(n):
-        if not active[v]:
-            continue
-        t = T[v]
-        st = STATUS_OK
-        fresh = t > EV[EV_CHECKED_T, v]
-        EV[EV_CHECKED_T, v] = t
-        any_lift = False
-        for k in range(8):
-            if WHEEL[W_N, k, v] == 0.0:
-                any_lift = True
-                if WHEEL[W_LIFT, k, v] > P[P_HF, v]:
-                    st = STATUS_DERAILED
-                    EV[EV_STATUS_WHEEL, v] = k
-        if any_lift and fresh:
-            EV[EV_LIFT_STEPS, v] += 1.0
-            if math.isnan(EV[EV_FIRST_LIFT_T, v]):
-                EV[EV_FIRST_LIFT_T, v] = t
-        for b in range(2):
-            for side in range(2):
-                slot = EV_LIFT_TIMER + 2 * b + side
-                if WHEEL[W_N, 4 * b + side, v] == 0.0 and WHEEL[W_N, 4 * b + 2 + side, v] == 0.0:
-                    if fresh:
-                        EV[slot, v] += dt
-                    if EV[slot, v] >= OVERTURN_LIFT_S - 0.5 * dt and st == STATUS_OK:
-                        st = STATUS_OVERTURNED
-                        EV[EV_STATUS_WHEEL, v] = 2 * b + side
-                else:
-                    EV[slot, v] = 0.0
-        if abs(X[C0 + BPHI, v]) >= OVERTURN_ROLL_RAD and st == STATUS_OK:
-            st = STATUS_OVERTURNED
-            EV[EV_STATUS_WHEEL, v] = -1
-        if not sane[v]:
-            st = STATUS_DIVERGED  # overrides an outcome seen in the same step
-        status[v] = st
+            ok = math.isfinite(xv) & math.isfinite(kv) & within
+            a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
+    for v in range(W):
+        if a[ix(L_ACTIVE, v)] != 0.0:
+            a[ix(L_STATUS, v)] = _check_lane(a, v, dt)
+
+
+@njit(**JIT_INLINE)
+def _check_lane(a, v, dt):
+    """The lift, derailment and overturning rules of check_outcome for lane ``v``."""
+    t = a[ix(L_T, v)]
+    e = R_EV
+    st = STATUS_OK
+    fresh = t > a[ix(e + EV_CHECKED_T, v)]
+    a[ix(e + EV_CHECKED_T, v)] = t
+    any_lift = False
+    for k in range(8):
+        if a[ix(R_WHEEL + 8 * W_N + k, v)] == 0.0:
+            any_lift = True
+            if a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + P_HF, v)]:
+                st = STATUS_DERAILED
+                a[ix(e + EV_STATUS_WHEEL, v)] = k
+    if any_lift and fresh:
+        a[ix(e + EV_LIFT_STEPS, v)] += 1.0
+        if math.isnan(a[ix(e + EV_FIRST_LIFT_T, v)]):
+            a[ix(e + EV_FIRST_LIFT_T, v)] = t
+    for b in range(2):
+        for side in range(2):
+            slot = e + EV_LIFT_TIMER + 2 * b + side
+            n_front = a[ix(R_WHEEL + 8 * W_N + 4 * b + side, v)]
+            n_rear = a[ix(R_WHEEL + 8 * W_N + 4 * b + 2 + side, v)]
+            if n_front == 0.0 and n_rear == 0.0:
+                if fresh:
+                    a[ix(slot, v)] += dt
+                if a[ix(slot, v)] >= OVERTURN_LIFT_S - 0.5 * dt and st == STATUS_OK:
+                    st = STATUS_OVERTURNED
+                    a[ix(e + EV_STATUS_WHEEL, v)] = 2 * b + side
+            else:
+                a[ix(slot, v)] = 0.0
+    if abs(a[ix(R_XS + C0 + BPHI, v)]) >= OVERTURN_ROLL_RAD and st == STATUS_OK:
+        st = STATUS_OVERTURNED
+        a[ix(e + EV_STATUS_WHEEL, v)] = -1
+    if a[ix(L_SANE, v)] == 0.0:
+        st = STATUS_DIVERGED  # overrides an outcome seen in the same step
+    return st
+
+
+# The row-by-row loops below run over whole row blocks (rows r0 .. r0 + m of all W lanes are
+# one contiguous run): a loop of 8 lanes is fully unrolled by LLVM and then left scalar.
+@njit(**JIT_INLINE)
+def _stage_input(a, h, rk):
+    """Derivative input R_X = R_XS + h * (stage rows ``rk``)."""
+    for j in range(N_STATE * W):
+        a[R_X * W + j] = a[R_XS * W + j] + h * a[rk * W + j]
+
+
+@njit(**JIT_INLINE)
+def _copy_rows(a, dst, src, n_rows):
+    for j in range(n_rows * W):
+        a[dst * W + j] = a[src * W + j]
 
 
 @njit(**JIT_BATCH)
-def _axpy(XT, X, h, K):
-    """XT = X + h K, lane by lane (one RK4 stage input)."""
-    for i in range(N_STATE):
-        for v in range(X.shape[1]):
-            XT[i, v] = X[i, v] + h * K[i, v]
+def _rk4_update(a, dt):
+    """The RK4 combination of the scalar kernel, applied to active lanes only (computed for all
+    lanes, vectorised; a stopped lane's state is put back from a copy)."""
+    stopped = False
+    for v in range(W):
+        stopped |= a[ix(L_ACTIVE, v)] == 0.0
+    if stopped:
+        _copy_rows(a, R_X, R_XS, N_STATE)
+    for j in range(N_STATE * W):
+        x = a[R_XS * W + j]
+        k1, k2, k3, k4 = a[R_K1 * W + j], a[R_K2 * W + j], a[R_K3 * W + j], a[R_K4 * W + j]
+        a[R_XS * W + j] = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if stopped:
+        for v in range(W):
+            if a[ix(L_ACTIVE, v)] == 0.0:
+                for i in range(N_STATE):
+                    a[ix(R_XS + i, v)] = a[ix(R_X + i, v)]
 
 
 @njit(**JIT_BATCH)
-def _rk4_update(X, dt, K1, K2, K3, K4, active):
-    """The RK4 combination of the scalar kernel, applied to active lanes only."""
-    for i in range(N_STATE):
-        for v in range(X.shape[1]):
-            xn = X[i, v] + dt / 6.0 * (K1[i, v] + 2.0 * K2[i, v] + 2.0 * K3[i, v] + K4[i, v])
-            X[i, v] = xn if active[v] else X[i, v]
+def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
+    """Row ``row`` of the outputs for every lane of block ``blk`` (a stopped lane's rows past
+    its end are never read)."""
+    lo = blk * W
+    for v in range(W):
+        if record_state:
+            for i in range(N_STATE):
+                out_x[row, lo + v, i] = a[ix(R_XS + i, v)]
+        for r in range(N_WHEEL_ROWS):
+            for k in range(8):
+                out_wheel[row, lo + v, r, k] = a[ix(R_WHEEL + 8 * r + k, v)]
+        for r in range(N_AERO):
+            out_aero[row, lo + v, r] = a[ix(R_AER + r, v)]
+
+
+@njit(**JIT_INLINE)
+def _set_times(a, step, dt, h):
+    for v in range(W):
+        a[ix(L_T, v)] = a[ix(L_T0, v)] + step * dt
+        if h != 0.0:
+            a[ix(L_T, v)] = a[ix(L_T, v)] + h
+
+
+@njit(**JIT_INLINE)
+def _times_repeat(a):
+    """True if every lane's time equals, bit for bit, the time of the last stage evaluated
+    (t + dt of the previous step against t_start + (step + 1) dt: usually, not always, equal);
+    the inputs depend on time only, so they are reused, with the same bits."""
+    same = True
+    for v in range(W):
+        same &= a[ix(L_T, v)] == a[ix(L_TPREV, v)]
+    return same
 
 
 @njit(**JIT_BATCH)
-def _record(row, X, WHEEL, AER, record_state, out_x, out_wheel, out_aero):
-    """Row ``row`` of the outputs for every lane (a stopped lane's rows past its end are
-    never read)."""
-    n = X.shape[1]
-    if record_state:
-        for i in range(N_STATE):
-            for v in range(n):
-                out_x[row, i, v] = X[i, v]
-    for r in range(N_WHEEL_ROWS):
-        for k in range(8):
-            for v in range(n):
-                out_wheel[row, r, k, v] = WHEEL[r, k, v]
-    for r in range(N_AERO):
-        for v in range(n):
-            out_aero[row, r, v] = AER[r, v]
+def rk4_batch(
+    arena,
+    blk0,
+    blk1,
+    n_steps,
+    dt,
+    irr,
+    wind_along,
+    wind_vert,
+    aero_tab,
+    record_every,
+    record_state,
+    out_x,
+    out_wheel,
+    out_aero,
+    steps,
+    rows,
+):
+    """Advance every lane of blocks ``blk0 .. blk1 - 1`` of ``arena`` (n_blocks, N_ROWS * W) by
+    up to ``n_steps`` RK4 steps of ``dt`` [s].
 
-
-@njit(**JIT_BATCH)
-def rk4_batch(X, t_start, n_steps, dt, speed, kappa, cant, theta_w, lanes, aero_tab, P, MINV,
-              record_every, record_state, out_x, out_wheel, out_aero, EV, status, steps, rows):  # fmt: skip
-    """Advance the (62, n) states ``X`` of n lanes by up to ``n_steps`` RK4 steps of ``dt`` [s].
-
-    Lane ``v`` does what :func:`railwind.physics.integrator.rk4_integrate` does for one vehicle
-    with ``t_start[v]``, ``speed[v]`` [m/s], ``kappa[v]`` [1/m], ``cant[v]`` [rad],
-    ``theta_w[v]`` [rad], parameters ``P[:, v]`` (N_PARAMS, n), inverse masses ``MINV[:, v]``
-    and the inputs ``lanes`` (the tuple of :meth:`BatchSimulator._lanes`); row ``r`` of
-    ``out_x`` (R, 62, n), ``out_wheel`` (R, 5, 8, n) and ``out_aero`` (R, 5, n) receives step
-    ``r * record_every``. Writes each lane's ``status``, ``steps`` done and ``rows`` written.
+    Lane ``v`` of block ``k`` does what :func:`railwind.physics.integrator.rk4_integrate` does
+    for one vehicle, with its state, parameters, inputs and events in the arena rows (filled by
+    :class:`BatchSimulator`). Row ``r`` of ``out_x`` (R, n, 62), ``out_wheel`` (R, n, 5, 8) and
+    ``out_aero`` (R, n, 5) receives step ``r * record_every``. Writes each lane's status (arena
+    row L_STATUS), ``steps`` done and ``rows`` written.
     """
-    n = X.shape[1]
-    K1, K2, K3, K4 = np.empty_like(X), np.empty_like(X), np.empty_like(X), np.empty_like(X)
-    XT = np.empty_like(X)
-    GF = np.empty((N_DOF, n))
-    WHEEL = np.empty((N_WHEEL_ROWS, 8, n))
-    SWHEEL = np.empty_like(WHEEL)
-    RAIL1, RAIL2, RAIL4 = np.empty((4 * N_RAIL, n)), np.empty((4 * N_RAIL, n)), np.empty((4 * N_RAIL, n))
-    AER1, AER2, AER4 = np.empty((N_AERO, n)), np.empty((N_AERO, n)), np.empty((N_AERO, n))
-    T, TH, TD = np.empty(n), np.empty(n), np.empty(n)
-    sane = np.empty(n, dtype=np.bool_)
-    active = np.ones(n, dtype=np.bool_)
-    CC = np.empty((N_CC, n))
-    p_lane = np.empty(N_PARAMS)
-    for v in range(n):  # per-call constants with the scalar kernel's own function
-        p_lane[:] = P[:, v]
-        cc = call_constants(p_lane, speed[v], kappa[v], cant[v], theta_w[v])
-        for j in range(N_CC):
-            CC[j, v] = cc[j]
-        status[v], steps[v], rows[v] = STATUS_OK, n_steps, 0
     h2 = 0.5 * dt
-    for step in range(n_steps + 1):
-        for v in range(n):
-            T[v] = t_start[v] + step * dt
-        batch_inputs(T, lanes, P, CC, aero_tab, RAIL1, AER1)
-        batch_derivative(X, K1, GF, P, MINV, CC, RAIL1, AER1, WHEEL)
-        batch_check(T, X, K1, WHEEL, EV, dt, P, active, status, sane)
-        if step % record_every == 0:
-            _record(step // record_every, X, WHEEL, AER1, record_state, out_x, out_wheel, out_aero)
-        n_active = 0
-        for v in range(n):
-            if active[v]:
-                if step % record_every == 0:
-                    rows[v] = step // record_every + 1
-                if status[v] != STATUS_OK:
-                    EV[EV_STATUS_T, v] = T[v]
-                    steps[v] = step
-                    active[v] = False
-                else:
-                    n_active += 1
-        if n_active == 0 or step == n_steps:
-            break
-        for v in range(n):
-            TH[v] = T[v] + h2
-            TD[v] = T[v] + dt
-        batch_inputs(TH, lanes, P, CC, aero_tab, RAIL2, AER2)  # both mid-step stages
-        _axpy(XT, X, h2, K1)
-        batch_derivative(XT, K2, GF, P, MINV, CC, RAIL2, AER2, SWHEEL)
-        _axpy(XT, X, h2, K2)
-        batch_derivative(XT, K3, GF, P, MINV, CC, RAIL2, AER2, SWHEEL)
-        batch_inputs(TD, lanes, P, CC, aero_tab, RAIL4, AER4)
-        _axpy(XT, X, dt, K3)
-        batch_derivative(XT, K4, GF, P, MINV, CC, RAIL4, AER4, SWHEEL)
-        _rk4_update(X, dt, K1, K2, K3, K4, active)
+    for blk in range(blk0, blk1):
+        a = arena[blk]
+        lo = blk * W
+        for step in range(n_steps + 1):
+            _set_times(a, step, dt, 0.0)
+            _copy_rows(a, R_X, R_XS, N_STATE)
+            if step == 0 or not _times_repeat(a):  # else the last stage's inputs are these
+                batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
+            batch_derivative(a)
+            _copy_rows(a, R_K1, R_DX, N_STATE)
+            batch_check(a, dt)
+            if step % record_every == 0:
+                _record(a, blk, step // record_every, record_state, out_x, out_wheel, out_aero)
+            n_active = 0
+            for v in range(W):
+                if a[ix(L_ACTIVE, v)] != 0.0:
+                    if step % record_every == 0:
+                        rows[lo + v] = step // record_every + 1
+                    steps[lo + v] = step
+                    if a[ix(L_STATUS, v)] != STATUS_OK:
+                        a[ix(R_EV + EV_STATUS_T, v)] = a[ix(L_T, v)]
+                        a[ix(L_ACTIVE, v)] = 0.0
+                    else:
+                        n_active += 1
+            if n_active == 0 or step == n_steps:
+                break
+            _set_times(a, step, dt, h2)
+            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)  # both mid stages
+            _stage_input(a, h2, R_K1)
+            batch_derivative(a)
+            _copy_rows(a, R_K2, R_DX, N_STATE)
+            _stage_input(a, h2, R_K2)
+            batch_derivative(a)
+            _copy_rows(a, R_K3, R_DX, N_STATE)
+            _set_times(a, step, dt, dt)
+            _copy_rows(a, L_TPREV, L_T, 1)
+            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
+            _stage_input(a, dt, R_K3)
+            batch_derivative(a)
+            _copy_rows(a, R_K4, R_DX, N_STATE)
+            _rk4_update(a, dt)
+
+
+@njit(**JIT_BATCH)
+def _fill_call_constants(arena, speed, kappa, cant, theta_w):
+    """Per-call constants of every lane, with the scalar kernel's own function."""
+    p_lane = np.empty(N_PARAMS)
+    for lane in range(speed.shape[0]):
+        a = arena[lane // W]
+        v = lane % W
+        for k in range(N_PARAMS):
+            p_lane[k] = a[ix(R_P + k, v)]
+        cc = call_constants(p_lane, speed[lane], kappa[lane], cant[lane], theta_w[lane])
+        for j in range(N_CC):
+            a[ix(R_CC + j, v)] = cc[j]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -539,112 +841,35 @@ def _pool(threads: int) -> ThreadPoolExecutor:
     return _POOLS[key]
 
 
-class _Block:
-    """Contiguous struct-of-arrays inputs of a run of lanes (one kernel call)."""
-
-    def __init__(self, sims: Sequence[Simulator]) -> None:
-        self.sims = list(sims)
-        n = len(self.sims)
-        self.P = np.empty((N_PARAMS, n))
-        self.MINV = np.empty((N_DOF, n))
-        self.X = np.empty((N_STATE, n))
-        self.EV = np.empty((N_EVENTS, n))
-        self.t_start, self.s_car0, self.theta_w = np.empty(n), np.empty(n), np.empty(n)
-        self.keys: list[tuple] = []
-        self.lanes: tuple = ()
-
-    def _key(self, sim: Simulator) -> tuple:
-        w = sim.wind
-        return (sim.irregularities, w, w.along_ms, w.vertical_ms, w.t0_s, w.dt_s, w.angle_deg)
-
-    def pack_static(self) -> None:
-        """Parameters, irregularities (one copy per distinct profile) and wind of every lane,
-        repacked only when a lane's inputs changed (e.g. an env reset)."""
-        sims = self.sims
-        for j, sim in enumerate(sims):
-            self.P[:, j] = sim._p
-            self.MINV[:, j] = sim._minv
-        keys = [self._key(s) for s in sims]
-        if len(keys) == len(self.keys) and all(
-            all(a is b or (isinstance(a, float) and a == b) for a, b in zip(k, k0, strict=True))
-            for k, k0 in zip(keys, self.keys, strict=True)
-        ):
-            return
-        self.keys = keys
-        n = len(sims)
-        profiles: dict[int, int] = {}
-        idx = np.empty(n, dtype=np.int64)
-        for j, sim in enumerate(sims):
-            idx[j] = profiles.setdefault(id(sim.irregularities), len(profiles))
-        first = {i: sims[j] for j, i in reversed(list(enumerate(idx.tolist())))}
-        m = max(s._irr[2].shape[1] for s in sims)
-        val = np.zeros((len(profiles), 4, m))
-        slope = np.zeros((len(profiles), 4, m))
-        for i, sim in first.items():
-            k = sim._irr[2].shape[1]
-            val[i, :, :k], slope[i, :, :k] = sim._irr[2], sim._irr[3]
-        mw = max(s.wind.along_ms.shape[0] for s in sims)
-        wa, wv = np.zeros((n, mw)), np.zeros((n, mw))
-        wn = np.empty(n, dtype=np.int64)
-        for j, sim in enumerate(sims):
-            k = wn[j] = sim.wind.along_ms.shape[0]
-            wa[j, :k], wv[j, :k] = sim.wind.along_ms, sim.wind.vertical_ms
-            self.theta_w[j] = math.radians(sim.wind.angle_deg)
-        self.lanes = (
-            self.t_start, self.s_car0, np.array([s._irr[0] for s in sims]),
-            np.array([s._irr[1] for s in sims]), np.array([s._irr[2].shape[1] for s in sims]),
-            idx, val, slope, np.array([s.wind.t0_s for s in sims]),
-            np.array([s.wind.dt_s for s in sims]), wn, wa, wv,
-        )  # fmt: skip
-
-
-    def run(self, n_steps: int, dt: float, speed: np.ndarray, kappa: np.ndarray, cant: np.ndarray,
-            aero_tab: np.ndarray, record_every: int, record_state: bool) -> tuple:  # fmt: skip
-        """Sync the lanes' state in, run the kernel, sync it out; returns the raw outputs."""
-        n = len(self.sims)
-        for j, sim in enumerate(self.sims):
-            self.X[:, j] = sim.x
-            self.EV[:, j] = sim.events
-            self.t_start[j], self.s_car0[j] = sim.t_s, sim.s_m
-        rows = n_steps // record_every + 1
-        out_x = np.empty((rows if record_state else 1, N_STATE, n))
-        out_wheel = np.empty((rows, N_WHEEL_ROWS, 8, n))
-        out_aero = np.empty((rows, N_AERO, n))
-        status, steps, nrec = (np.zeros(n, dtype=np.int64) for _ in range(3))
-        rk4_batch(self.X, self.t_start, n_steps, dt, speed, kappa, cant, self.theta_w, self.lanes,
-                  aero_tab, self.P, self.MINV, record_every, record_state, out_x, out_wheel,
-                  out_aero, self.EV, status, steps, nrec)  # fmt: skip
-        for j, sim in enumerate(self.sims):
-            sim.x[:] = self.X[:, j]
-            sim.events[:] = self.EV[:, j]
-        return out_x, out_wheel, out_aero, status, steps, nrec
+def _same(a: tuple, b: tuple) -> bool:
+    return len(a) == len(b) and all(
+        x is y or (isinstance(x, float) and x == y) for x, y in zip(a, b, strict=True)
+    )
 
 
 class BatchSimulator:
     """Step many :class:`~railwind.physics.simulator.Simulator` objects together.
 
-    ``advance`` does for every vehicle what ``Simulator.advance`` does (the same bits), in one
-    vectorised kernel call per block of lanes, with the blocks spread over threads. The
-    simulators stay the owners of their state: it is read before and written back after each
-    call, so a lane can be reset or changed through its ``Simulator`` between calls.
+    ``advance`` does for every vehicle what ``Simulator.advance`` does, with the same bits, in
+    kernel calls that vectorise across vehicles, the blocks of :data:`W` vehicles spread over
+    threads. The simulators stay the owners of their state, time, arc length, events, inputs
+    and parameters: they are read before and written back after each call, so a lane can be
+    reset or changed through its ``Simulator`` between calls (new irregularities or wind are
+    repacked on the next call; a profile shared by several simulators is stored once).
 
     Parameters
     ----------
     sims : sequence of Simulator
         The vehicles; they must share ``dt_s`` and the aerodynamic table.
-    block : int
-        Lanes per kernel call (the working set of a block should fit in the core's L2 cache;
-        ``benchmarks/bench_core.py`` measures the best size).
     threads : int, optional
-        Worker threads (default: the number of CPUs, at most the number of blocks).
+        Worker threads (default: the number of CPUs, at most the number of blocks). The kernel
+        releases the GIL; no numba parallel layer is involved, so ``fork`` stays safe.
     """
 
-    def __init__(self, sims: Sequence[Simulator], *, block: int = 32, threads: int | None = None):
+    def __init__(self, sims: Sequence[Simulator], *, threads: int | None = None) -> None:
         sims = list(sims)
         if not sims:
             raise ParameterError("sims must hold at least one Simulator")
-        if not isinstance(block, int) or block < 1:
-            raise ParameterError(f"block={block!r} is not allowed; use an integer >= 1")
         self.dt_s = sims[0].dt_s
         self._aero_tab = sims[0]._aero_tab
         for i, s in enumerate(sims):
@@ -653,12 +878,87 @@ class BatchSimulator:
             if not np.array_equal(s._aero_tab, self._aero_tab):
                 raise ParameterError(f"sims[{i}] has a different aerodynamic table from sims[0]")
         self.sims = sims
-        self._blocks = [_Block(sims[lo : lo + block]) for lo in range(0, len(sims), block)]
+        self.n_blocks = -(-len(sims) // W)
         n_cpu = os.cpu_count() or 1
-        self.threads = max(1, min(threads if threads is not None else n_cpu, len(self._blocks)))
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise ParameterError(f"threads={threads!r} is not allowed; use an integer >= 1")
+        self.threads = max(1, min(threads if threads is not None else n_cpu, self.n_blocks))
+        self._arena = np.zeros((self.n_blocks, N_ROWS * W))
+        self._keys: list[tuple] = []
 
     def __len__(self) -> int:
         return len(self.sims)
+
+    def _lane_sim(self, lane: int) -> Simulator:
+        return self.sims[lane if lane < len(self.sims) else 0]  # padding lanes copy lane 0
+
+    def _pack_inputs(self) -> None:
+        """Irregularities (one copy per distinct profile) and wind of every lane; repacked
+        only when a simulator's inputs changed."""
+        keys = [
+            (
+                s.irregularities,
+                s.wind,
+                s.wind.along_ms,
+                s.wind.vertical_ms,
+                s.wind.t0_s,
+                s.wind.dt_s,
+                s.wind.angle_deg,
+                s._irr[2],
+            )
+            for s in self.sims
+        ]
+        if len(keys) == len(self._keys) and all(_same(k, k0) for k, k0 in zip(keys, self._keys, strict=True)):
+            return
+        self._keys = keys
+        n_lanes = self.n_blocks * W
+        profiles: dict[int, int] = {}
+        self._profile_of = [
+            profiles.setdefault(id(self._lane_sim(j)._irr[2]), len(profiles)) for j in range(n_lanes)
+        ]
+        m = max(s._irr[2].shape[1] for s in self.sims)
+        self._irr = np.zeros((len(profiles), m, 2 * 4))  # node-major: values then slopes
+        for j in range(n_lanes):
+            sim, i = self._lane_sim(j), self._profile_of[j]
+            k = sim._irr[2].shape[1]
+            self._irr[i, :k, :4], self._irr[i, :k, 4:] = sim._irr[2].T, sim._irr[3].T
+        mw = max(2, max(s.wind.along_ms.shape[0] for s in self.sims))
+        self._wind_along, self._wind_vert = np.zeros((n_lanes, mw)), np.zeros((n_lanes, mw))
+        for j in range(n_lanes):
+            w = self._lane_sim(j).wind
+            self._wind_along[j, : w.along_ms.shape[0]] = w.along_ms
+            self._wind_vert[j, : w.vertical_ms.shape[0]] = w.vertical_ms
+
+    def _pack_lanes(self) -> np.ndarray:
+        """State, parameters, events and per-lane inputs into the arena; returns theta_w."""
+        n_lanes = self.n_blocks * W
+        theta = np.empty(n_lanes)
+        for j in range(n_lanes):
+            sim = self._lane_sim(j)
+            a = self._arena[j // W].reshape(N_ROWS, W)
+            v = j % W
+            a[R_XS : R_XS + N_STATE, v] = sim.x
+            a[R_P : R_P + N_PARAMS, v] = sim._p
+            a[R_MINV : R_MINV + N_DOF, v] = sim._minv
+            a[R_EV : R_EV + N_EVENTS, v] = sim.events
+            s0, ds, val, _ = sim._irr
+            w = sim.wind
+            a[L_T0 : L_STATUS + 1, v] = (
+                sim.t_s,
+                sim.s_m,
+                s0,
+                ds,
+                val.shape[1],
+                self._profile_of[j],
+                w.t0_s,
+                w.dt_s,
+                w.along_ms.shape[0],
+                float(j < len(self.sims)),
+                1.0,
+                STATUS_OK,
+            )
+            theta[j] = math.radians(w.angle_deg)
+        return theta
 
     def advance(
         self,
@@ -672,10 +972,13 @@ class BatchSimulator:
     ) -> list[Chunk]:
         """Integrate ``n_steps`` RK4 steps of every vehicle at its constant speed [m/s],
         curvature [1/m] and cant [rad] (scalars or one value per vehicle); return one
-        :class:`~railwind.physics.simulator.Chunk` per vehicle, as ``Simulator.advance``."""
-        n = len(self.sims)
-        speed, kappa, cant = (np.broadcast_to(np.asarray(a, dtype=np.float64), (n,)).copy()
-                              for a in (speed_ms, kappa_1m, cant_rad))  # fmt: skip
+        :class:`~railwind.physics.simulator.Chunk` per vehicle, as ``Simulator.advance`` does."""
+        n, n_lanes = len(self.sims), self.n_blocks * W
+        per_lane = []
+        for a in (speed_ms, kappa_1m, cant_rad):
+            arr = np.broadcast_to(np.asarray(a, dtype=np.float64), (n,))
+            per_lane.append(np.concatenate([arr, np.full(n_lanes - n, arr[0])]))
+        speed, kappa, cant = per_lane
         bad = ~(speed >= V_MIN_MS) | ~np.isfinite(speed)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
@@ -683,30 +986,61 @@ class BatchSimulator:
                 f"speed_ms[{i}]={speed[i]!r} is below the minimum speed {V_MIN_MS} m/s at which "
                 "the creep dynamics are integrated; allowed range [1, inf) m/s"
             )
-        n_steps = int(n_steps)
-        t_before = [s.t_s for s in self.sims]
-        bounds = np.cumsum([0] + [len(b.sims) for b in self._blocks])
-        for b in self._blocks:
-            b.pack_static()
-
-        def work(k: int) -> tuple:
-            lo, hi = bounds[k], bounds[k + 1]
-            return self._blocks[k].run(n_steps, self.dt_s, speed[lo:hi], kappa[lo:hi], cant[lo:hi],
-                                       self._aero_tab, record_every, record_state)  # fmt: skip
-
+        n_steps, record_every = int(n_steps), int(record_every)
+        self._pack_inputs()
+        theta = self._pack_lanes()
+        _fill_call_constants(self._arena, speed, kappa, cant, theta)
+        rows = n_steps // record_every + 1
+        out_x = np.empty((rows if record_state else 1, n_lanes, N_STATE))
+        out_wheel = np.empty((rows, n_lanes, N_WHEEL_ROWS, 8))
+        out_aero = np.empty((rows, n_lanes, N_AERO))
+        steps, nrec = np.zeros(n_lanes, dtype=np.int64), np.zeros(n_lanes, dtype=np.int64)
+        args = (
+            n_steps,
+            self.dt_s,
+            self._irr,
+            self._wind_along,
+            self._wind_vert,
+            self._aero_tab,
+            record_every,
+            record_state,
+            out_x,
+            out_wheel,
+            out_aero,
+            steps,
+            nrec,
+        )
+        cuts = np.linspace(0, self.n_blocks, self.threads + 1).round().astype(int)
         if self.threads == 1:
-            results = [work(k) for k in range(len(self._blocks))]
+            rk4_batch(self._arena, 0, self.n_blocks, *args)
         else:
-            results = list(_pool(self.threads).map(work, range(len(self._blocks))))
+            jobs = [
+                _pool(self.threads).submit(rk4_batch, self._arena, int(b0), int(b1), *args)
+                for b0, b1 in zip(cuts[:-1], cuts[1:], strict=True)
+                if b1 > b0
+            ]
+            for job in jobs:
+                job.result()
+        return self._unpack(
+            n_steps, speed, record_every, record_state, out_x, out_wheel, out_aero, steps, nrec
+        )
+
+    def _unpack(
+        self, n_steps, speed, record_every, record_state, out_x, out_wheel, out_aero, steps, nrec
+    ) -> list[Chunk]:
+        """Write state, time, arc length and events back to the simulators; build the chunks."""
         chunks = []
-        for k, (out_x, out_wheel, out_aero, status, steps, nrec) in enumerate(results):
-            for j, sim in enumerate(self._blocks[k].sims):
-                i = bounds[k] + j
-                st, r = int(status[j]), int(nrec[j])
-                sim.t_s += int(steps[j]) * sim.dt_s
-                sim.s_m += int(steps[j]) * sim.dt_s * float(speed[i])
-                t = t_before[i] + np.arange(r) * record_every * sim.dt_s
-                x_rec = out_x[:r, :, j] if record_state else sim.x[None, :].copy()
-                status_t = float(sim.events[EV_STATUS_T]) if st != STATUS_OK else math.nan
-                chunks.append(Chunk(t, x_rec, out_wheel[:r, :, :, j], out_aero[:r, :, j], st, status_t))
+        for j, sim in enumerate(self.sims):
+            a = self._arena[j // W].reshape(N_ROWS, W)
+            v = j % W
+            st, r, k = int(a[L_STATUS, v]), int(nrec[j]), int(steps[j])
+            t0 = sim.t_s
+            sim.x[:] = a[R_XS : R_XS + N_STATE, v]
+            sim.events[:] = a[R_EV : R_EV + N_EVENTS, v]
+            sim.t_s += k * sim.dt_s
+            sim.s_m += k * sim.dt_s * float(speed[j])
+            t = t0 + np.arange(r) * record_every * sim.dt_s
+            x_rec = out_x[:r, j] if record_state else sim.x[None, :].copy()
+            status_t = float(sim.events[EV_STATUS_T]) if st != STATUS_OK else math.nan
+            chunks.append(Chunk(t, x_rec, out_wheel[:r, j], out_aero[:r, j], st, status_t))
         return chunks
