@@ -983,7 +983,7 @@ class BatchSimulator:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ParameterError(
-                f"speed_ms[{i}]={speed[i]!r} is below the minimum speed {V_MIN_MS} m/s at which "
+                f"speed_ms[{i}]={float(speed[i])!r} is below the minimum speed {V_MIN_MS} m/s at which "
                 "the creep dynamics are integrated; allowed range [1, inf) m/s"
             )
         n_steps, record_every = int(n_steps), int(record_every)

@@ -1,0 +1,137 @@
+"""The batched RK4 kernel against the scalar one (railwind.physics.batched).
+
+Expected numbers come from the scalar kernel itself: each lane of a batch must give the same
+bits as ``Simulator.advance`` on the same inputs (same IEEE operations in the same order, no
+fast-math), for every outcome a lane can reach.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from railwind.errors import ParameterError
+from railwind.physics.batched import BatchSimulator
+from railwind.physics.integrator import (
+    EV_LIFT_STEPS,
+    STATUS_DERAILED,
+    STATUS_DIVERGED,
+    STATUS_OK,
+    STATUS_OVERTURNED,
+)
+from railwind.physics.irregularities import generate_irregularities
+from railwind.physics.params import preset, switch_preset
+from railwind.physics.simulator import Simulator, WindInput
+from railwind.physics.wind import generate_turbulence
+
+KAPPA, CANT = 1 / 6250.0, 0.0873
+DT = 5e-4
+
+# (switch overrides, speed [m/s], mean wind [m/s], wind angle [deg], seed, flange height [m])
+LANES = [
+    ({}, 33.3, 10.0, 90.0, 1, None),
+    ({}, 27.0, 17.2, 60.0, 2, None),
+    ({"contact": "hertz", "creep": "paper", "wind_to": -1, "gyroscopic": False}, 30.0, 15.0, 120.0, 3, None),
+    ({"creep": "linear", "pdelta": False, "bump_stop": False, "wind_mode": "paper"}, 40.0, 12.0, 75.0, 4, None),
+    ({"flange": False, "creep_vertical": False}, 22.0, 5.0, 90.0, 5, None),
+    ({}, 33.3, 38.0, 90.0, 6, None),  # lifts, then overturns (lift on one side for 0.1 s)
+    ({}, 33.3, 30.0, 90.0, 7, 0.0005),  # derails: a lifted wheel above a 0.5 mm "flange"
+    ({"contact": "linear_stiff"}, 33.3, 10.0, 90.0, 8, None),  # diverges: dt above its RK4 limit
+    ({}, 45.0, 32.0, 80.0, 9, None),
+    ({"wind_mode": "paper"}, 15.0, 0.0, 90.0, 10, None),  # calm: the wind record is 2 samples
+    ({}, 36.0, 20.0, 100.0, 11, None),
+]
+
+
+def _lane(i: int, profiles: dict) -> Simulator:
+    over, speed, wind, angle, seed, hf = LANES[i]
+    if seed not in profiles:
+        profiles[seed] = generate_irregularities("low", np.random.default_rng(seed), 400.0)
+    sim = Simulator(preset(), switch_preset("physical", **over), DT, profiles[seed])
+    sim.x = sim.equilibrium(speed, KAPPA, CANT)
+    sim.s_m = 60.0
+    if hf is not None:
+        sim.override(HF=hf)
+    if wind > 0.0:
+        u, w = generate_turbulence(wind, 40.0, 0.05, np.random.default_rng(100 + seed))
+        ramp = np.clip(np.arange(u.size) * 0.05 / 1.5, 0.0, 1.0)
+        sim.wind = WindInput(0.0, 0.05, ramp * (wind + u), ramp * w, angle)
+    return sim
+
+
+@pytest.fixture(scope="module")
+def pairs():
+    profiles: dict = {}
+    batch = [_lane(i, profiles) for i in range(len(LANES))]
+    scalar = [_lane(i, profiles) for i in range(len(LANES))]
+    return batch, scalar
+
+
+def _assert_same(cb, cs, sb, ss):
+    assert cb.status == cs.status
+    assert np.array_equal(cb.t_s, cs.t_s)
+    assert np.array_equal(cb.x, cs.x, equal_nan=True)
+    assert np.array_equal(cb.wheel, cs.wheel, equal_nan=True)
+    assert np.array_equal(cb.aero, cs.aero, equal_nan=True)
+    assert np.array_equal(cb.status_time_s, cs.status_time_s, equal_nan=True)
+    assert np.array_equal(sb.x, ss.x, equal_nan=True)
+    assert np.array_equal(sb.events, ss.events, equal_nan=True)
+    assert sb.t_s == ss.t_s and sb.s_m == ss.s_m
+
+
+def test_mixed_batch_lanes_bit_identical_to_scalar(pairs):
+    batch, scalar = pairs
+    bs = BatchSimulator(batch, threads=2)  # 11 lanes: one full block and a padded one
+    statuses = []
+    for n_steps, every in ((1500, 1), (2500, 7)):  # two calls: events and time carry over
+        chunks = bs.advance(n_steps, [lane[1] for lane in LANES], KAPPA, CANT, record_every=every)
+        for cb, sb, ss, lane in zip(chunks, batch, scalar, LANES, strict=True):
+            cs = ss.advance(n_steps, lane[1], KAPPA, CANT, record_every=every)
+            _assert_same(cb, cs, sb, ss)
+        statuses.append([c.status for c in chunks])
+    seen = set(statuses[0]) | set(statuses[1])
+    # the batch really holds every outcome, and lanes that stop do not stop the others
+    assert {STATUS_OK, STATUS_DIVERGED, STATUS_DERAILED, STATUS_OVERTURNED} <= seen
+    assert statuses[1].count(STATUS_OK) >= 5
+    assert any(s.events[EV_LIFT_STEPS] > 0 for s in batch)
+
+
+def test_threads_and_state_only_recording_agree():
+    profiles: dict = {}
+    a = [_lane(i, profiles) for i in (0, 2, 3)]
+    b = [_lane(i, profiles) for i in (0, 2, 3)]
+    ca = BatchSimulator(a, threads=1).advance(400, 30.0, KAPPA, CANT, record_state=False)
+    cb = BatchSimulator(b, threads=3).advance(400, 30.0, KAPPA, CANT, record_state=False)
+    for x, y, sx, sy in zip(ca, cb, a, b, strict=True):
+        assert np.array_equal(x.wheel, y.wheel) and np.array_equal(sx.x, sy.x)
+        assert x.x.shape == (1, 62) and np.array_equal(x.x[0], sx.x)
+
+
+def test_bad_inputs_raise():
+    profiles: dict = {}
+    sims = [_lane(0, profiles), _lane(1, profiles)]
+    with pytest.raises(ParameterError, match=r"speed_ms\[1\]=0\.5"):
+        BatchSimulator(sims).advance(10, [30.0, 0.5], KAPPA, CANT)
+    other = Simulator(preset(), switch_preset("physical"), 1e-4, profiles[1])
+    with pytest.raises(ParameterError, match="dt_s"):
+        BatchSimulator([sims[0], other])
+    with pytest.raises(ParameterError, match="at least one"):
+        BatchSimulator([])
+
+
+def test_hot_loops_use_packed_vector_instructions():
+    # issue 11: check the compiled loop, not only the speed. A fresh (uncached) compile of the
+    # contact and suspension stages, whose assembly numba can show.
+    from numba import njit
+
+    from railwind.physics import batched
+
+    arena = np.ones(batched.N_ROWS * batched.W)
+    for stage in (batched.batch_contact, batched.batch_suspension):
+        fresh = njit(error_model="numpy", nogil=True)(stage.py_func)
+        fresh(arena.copy())
+        asm = next(iter(fresh.inspect_asm().values()))
+        packed = len(re.findall(r"\bv(?:add|sub|mul|div|sqrt|fmadd\w*)pd\s[^\n]*%[yz]mm", asm))
+        assert packed >= 100, f"{stage.__name__}: {packed} packed ymm/zmm arithmetic instructions"
