@@ -9,7 +9,13 @@ Figures (medians of repeats, one core):
 3. the floating-point operation count of one right-hand side (counted dynamically on the
    kernel's source) and the floor it implies at this machine's measured scalar flop rate.
 
-Run: ``python benchmarks/bench_core.py`` (about 2 minutes).
+4. the scalar kernel, a C++ -O3 port of the same right-hand side and RK4 step
+   (``benchmarks/cpp/rk4_full.cpp``, built with g++ here) and the batched kernel
+   (:mod:`railwind.physics.batched`) at several batch sizes, interleaved in one run, with the
+   vector-instruction counts of the batched hot loops.
+
+Run: ``python benchmarks/bench_core.py`` (about 3 minutes); ``--json`` prints a JSON summary
+last; ``--kernels-only`` runs only part 4.
 """
 
 from __future__ import annotations
@@ -267,12 +273,119 @@ def run_cpp(exe: str, workdir: str, steps: int, repeats: int = 1) -> tuple[list[
     return times, np.fromfile(out, dtype=np.float64)[: 62]
 
 
+# ---------------------------------------------------------------------------------------------
+# Scalar, C++ and batched kernels side by side (issue 11)
+# ---------------------------------------------------------------------------------------------
+def _scalar_step(steps: int) -> float:
+    """CPU µs per RK4 step of the scalar kernel, recording state, wheels and loads every step."""
+    sim = build()
+    sim.advance(1, SPEED_MS, KAPPA, CANT)
+    c0 = time.process_time()
+    sim.advance(steps, SPEED_MS, KAPPA, CANT, record_every=1)
+    return (time.process_time() - c0) / steps * 1e6
+
+
+def _batch(n: int, threads: int):
+    """A batch of ``n`` vehicles of :func:`build`, each its own irregularity and wind record
+    (the same realisation, so the lanes do the same work as the scalar run), inputs packed."""
+    from railwind.physics.batched import BatchSimulator
+
+    b = BatchSimulator([build() for _ in range(n)], threads=threads)
+    b.advance(1, SPEED_MS, KAPPA, CANT)  # packs the inputs (a one-off per batch)
+    return b
+
+
+def _batched_step(b, steps: int, wall: bool = False) -> float:
+    """µs per vehicle-RK4-step of a batch (CPU time, or wall time when threads run)."""
+    clock = time.perf_counter if wall else time.process_time
+    c0 = clock()
+    b.advance(steps, SPEED_MS, KAPPA, CANT, record_every=1)
+    return (clock() - c0) / steps / len(b) * 1e6
+
+
+def kernels_side_by_side(repeats: int, steps: int, sizes=(8, 16, 32, 64)) -> dict:
+    """Interleaved repeats of the scalar kernel, the C++ port and the batched kernel at several
+    batch sizes (one thread, then all cores); medians. The batched lanes are checked bit for
+    bit against the scalar kernel once."""
+    import tempfile
+
+    from railwind.physics import batched
+
+    n_cpu = os.cpu_count() or 1
+    work = tempfile.mkdtemp(prefix="railwind-cpp-")
+    exe = build_cpp(work)
+    check = _batch(8, 1)
+    ref = build()
+    check.advance(500, SPEED_MS, KAPPA, CANT)
+    for n in (1, 500):  # the same calls as the batch (time is t_start + step dt within a call)
+        ref.advance(n, SPEED_MS, KAPPA, CANT)
+    identical = all(np.array_equal(s.x, ref.x) for s in check.sims)
+    batches = {n: _batch(n, 1) for n in sizes}
+    rows: dict[str, list[float]] = {"scalar": [], "cpp": []}
+    for _ in range(repeats):
+        rows["scalar"].append(_scalar_step(steps))
+        if exe:
+            rows["cpp"].append(run_cpp(exe, work, steps, 1)[0][0])
+        for n, b in batches.items():
+            rows.setdefault(f"batch{n}", []).append(_batched_step(b, max(steps // n, 500)))
+    med = {k: statistics.median(v) for k, v in rows.items() if v}
+    best = min(sizes, key=lambda n: med[f"batch{n}"])
+    all_cores = _batch(best * n_cpu, n_cpu)
+    par = [_batched_step(all_cores, max(steps // (best * n_cpu), 500), wall=True) for _ in range(repeats)]
+    counts = {f.__name__: batched.packed_instruction_counts(f)
+              for f in (batched.batch_contact, batched.batch_suspension)}  # fmt: skip
+    return dict(med=med, best=best, all_cores=statistics.median(par), threads=n_cpu,
+                identical=identical, counts=counts, cpp=bool(exe))  # fmt: skip
+
+
+def report_kernels(k: dict, repeats: int) -> dict:
+    med = k["med"]
+    scalar, best = med["scalar"], med[f"batch{k['best']}"]
+    print(f"kernels side by side (CPU time, medians of {repeats} interleaved repeats, recording "
+          "state, wheels and loads every step):")  # fmt: skip
+    print(f"  scalar numba kernel      : {scalar:6.3f} µs per RK4 step")
+    if "cpp" in med:
+        print(f"  C++ -O3 port             : {med['cpp']:6.3f} µs per RK4 step "
+              f"(g++ {' '.join(CPP_FLAGS)}); scalar/C++ = {scalar / med['cpp']:.2f}")  # fmt: skip
+    for key, v in med.items():
+        if key.startswith("batch"):
+            print(f"  batched, {key[5:]:>3s} vehicles   : {v:6.3f} µs per vehicle-step, "
+                  f"{scalar / v:4.2f}x the scalar kernel")  # fmt: skip
+    print(f"  batched, {k['best'] * k['threads']} vehicles on {k['threads']} threads: "
+          f"{k['all_cores']:6.3f} µs per vehicle-step (wall time)")  # fmt: skip
+    print(f"  lanes bit-identical to the scalar kernel: {k['identical']}")
+    for name, c in k["counts"].items():
+        print(f"  {name}: {c['packed']} packed ymm/zmm double ops ({c['zmm']} zmm), {c['scalar']} scalar")
+    out = dict(
+        scalar_us_per_step=scalar,
+        batched_us_per_vehicle_step=best,
+        batch_size=k["best"],
+        threads=k["threads"],
+        batched_us_per_vehicle_step_all_cores=k["all_cores"],
+        batched_speedup_vs_scalar=scalar / best,
+        batched_lanes_bit_identical=k["identical"],
+        load_average_1min=os.getloadavg()[0],
+    )
+    if "cpp" in med:
+        out.update(cpp_us_per_step=med["cpp"], scalar_over_cpp=scalar / med["cpp"])
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--scipy-span-s", type=float, default=0.05, help="simulated span for scipy")
+    ap.add_argument("--json", action="store_true", help="print a JSON summary last")
+    ap.add_argument("--kernels-only", action="store_true", help="only the scalar/C++/batched comparison")
     args = ap.parse_args(argv)
+    load0 = os.getloadavg()[0]
+    kernels = report_kernels(kernels_side_by_side(args.repeats, args.steps), args.repeats)
+    if args.kernels_only:
+        print(f"load average at start: {load0:.2f} on {os.cpu_count()} cores")
+        if args.json:
+            print(json.dumps(kernels))
+        return
 
     dt = 5e-4
     rk = time_rk4(args.repeats, args.steps)
@@ -302,6 +415,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  per RK4 step: {per_step} + {4 * 62 * 2 + 62 * 4} state updates")
     print(f"  measured scalar flop rate of this core: {rate / 1e9:.2f} Gflop/s -> floor "
           f"{per_step / rate * 1e6:.2f} µs per step; measured/floor = {step / (per_step / rate):.1f}")
+    if args.json:
+        kernels.update(flops_per_rhs=fl["flops_per_rhs"], load_average_at_start=load0)
+        print(json.dumps(kernels))
 
 
 if __name__ == "__main__":

@@ -297,24 +297,20 @@ def _aero_coefficients_lane(ang, k, tab):
 
 
 @njit(**JIT_INLINE)
-def _rails(a, v, r, irr, pi, nn, s0, ds, s):
-    """railwind.physics.irregularities.hermite_eval for lane ``v`` at arc length ``s`` [m] on
-    profile ``pi`` of ``irr`` (n_profiles, M, 8): node j holds the four channel values then
-    their slopes, so one lane's lookup reads two contiguous runs instead of sixteen rows. The
-    same operations and rules (zero fill before the start, NaN for NaN, hold at the end);
-    writes rows ``r .. r + 7`` (values, then slopes)."""
+def _rails(irr, pi, nn, s0, ds, s):
+    """railwind.physics.irregularities.hermite_eval at arc length ``s`` [m] on profile ``pi``
+    of ``irr`` (n_profiles, M, 8): node j holds the four channel values then their slopes, so
+    one lookup reads two contiguous runs instead of sixteen rows. The same operations and rules
+    (zero fill before the start, NaN for NaN, hold at the end); returns y_rL, y_rR, z_rL, z_rR
+    [m] and their slopes [m/m] (as values, not stores into the arena: 2.5x faster)."""
     inv_ds = 1.0 / ds
     x = (s - s0) * inv_ds
     if not x >= 0.0:  # before the start, or NaN
-        fill = x if x != x else 0.0
-        for c in range(N_RAIL):
-            a[ix(r + c, v)] = fill
-        return
+        f = x if x != x else 0.0
+        return f, f, f, f, f, f, f, f
     if x >= nn - 1:  # hold the last value beyond the end
-        for c in range(4):
-            a[ix(r + c, v)] = irr[pi, nn - 1, c]
-            a[ix(r + 4 + c, v)] = 0.0
-        return
+        j = nn - 1
+        return irr[pi, j, 0], irr[pi, j, 1], irr[pi, j, 2], irr[pi, j, 3], 0.0, 0.0, 0.0, 0.0
     i = int(x)
     t = x - i
     t2 = t * t
@@ -324,13 +320,25 @@ def _rails(a, v, r, irr, pi, nn, s0, ds, s):
     d01 = 6.0 * (t - t2) * inv_ds
     d10 = 3.0 * t2 - 4.0 * t + 1.0
     d11 = 3.0 * t2 - 2.0 * t
-    for c in range(4):
-        y0 = irr[pi, i, c]
-        dy = irr[pi, i + 1, c] - y0
-        m0 = irr[pi, i, 4 + c]
-        m1 = irr[pi, i + 1, 4 + c]
-        a[ix(r + c, v)] = y0 + h01 * dy + h10 * m0 + h11 * m1
-        a[ix(r + 4 + c, v)] = d01 * dy + d10 * m0 + d11 * m1
+    y0, y1 = (
+        (irr[pi, i, 0], irr[pi, i, 1], irr[pi, i, 2], irr[pi, i, 3]),
+        (irr[pi, i + 1, 0], irr[pi, i + 1, 1], irr[pi, i + 1, 2], irr[pi, i + 1, 3]),
+    )
+    m0, m1 = (
+        (irr[pi, i, 4], irr[pi, i, 5], irr[pi, i, 6], irr[pi, i, 7]),
+        (irr[pi, i + 1, 4], irr[pi, i + 1, 5], irr[pi, i + 1, 6], irr[pi, i + 1, 7]),
+    )
+    d = (y1[0] - y0[0], y1[1] - y0[1], y1[2] - y0[2], y1[3] - y0[3])
+    return (
+        y0[0] + h01 * d[0] + h10 * m0[0] + h11 * m1[0],
+        y0[1] + h01 * d[1] + h10 * m0[1] + h11 * m1[1],
+        y0[2] + h01 * d[2] + h10 * m0[2] + h11 * m1[2],
+        y0[3] + h01 * d[3] + h10 * m0[3] + h11 * m1[3],
+        d01 * d[0] + d10 * m0[0] + d11 * m1[0],
+        d01 * d[1] + d10 * m0[1] + d11 * m1[1],
+        d01 * d[2] + d10 * m0[2] + d11 * m1[2],
+        d01 * d[3] + d10 * m0[3] + d11 * m1[3],
+    )
 
 
 @njit(**JIT_BATCH)
@@ -351,7 +359,10 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
         for iw in range(4):
             s_i = 1.0 - 2.0 * (iw // 2)  # dofs.WHEELSET_BOGIE_SIGN
             s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
-            _rails(a, v, R_RAIL + N_RAIL * iw, irr, pi, nn, s0, ds, s_car + s_i * lc + s_j * lw)
+            rail = _rails(irr, pi, nn, s0, ds, s_car + s_i * lc + s_j * lw)
+            r = R_RAIL + N_RAIL * iw
+            for c in range(N_RAIL):
+                a[ix(r + c, v)] = rail[c]
     batch_aero(a, lane0, wind_along, wind_vert, aero_tab)
 
 
@@ -714,12 +725,12 @@ def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
     for v in range(W):
         if record_state:
             for i in range(N_STATE):
-                out_x[row, lo + v, i] = a[ix(R_XS + i, v)]
+                out_x[lo + v, row, i] = a[ix(R_XS + i, v)]
         for r in range(N_WHEEL_ROWS):
             for k in range(8):
-                out_wheel[row, lo + v, r, k] = a[ix(R_WHEEL + 8 * r + k, v)]
+                out_wheel[lo + v, row, r, k] = a[ix(R_WHEEL + 8 * r + k, v)]
         for r in range(N_AERO):
-            out_aero[row, lo + v, r] = a[ix(R_AER + r, v)]
+            out_aero[lo + v, row, r] = a[ix(R_AER + r, v)]
 
 
 @njit(**JIT_INLINE)
@@ -765,8 +776,8 @@ def rk4_batch(
 
     Lane ``v`` of block ``k`` does what :func:`railwind.physics.integrator.rk4_integrate` does
     for one vehicle, with its state, parameters, inputs and events in the arena rows (filled by
-    :class:`BatchSimulator`). Row ``r`` of ``out_x`` (R, n, 62), ``out_wheel`` (R, n, 5, 8) and
-    ``out_aero`` (R, n, 5) receives step ``r * record_every``. Writes each lane's status (arena
+    :class:`BatchSimulator`). Row ``r`` of ``out_x`` (n, R, 62), ``out_wheel`` (n, R, 5, 8) and
+    ``out_aero`` (n, R, 5) receives step ``r * record_every``. Writes each lane's status (arena
     row L_STATUS), ``steps`` done and ``rows`` written.
     """
     h2 = 0.5 * dt
@@ -991,9 +1002,10 @@ class BatchSimulator:
         theta = self._pack_lanes()
         _fill_call_constants(self._arena, speed, kappa, cant, theta)
         rows = n_steps // record_every + 1
-        out_x = np.empty((rows if record_state else 1, n_lanes, N_STATE))
-        out_wheel = np.empty((rows, n_lanes, N_WHEEL_ROWS, 8))
-        out_aero = np.empty((rows, n_lanes, N_AERO))
+        # lane-major, so each lane's record is contiguous (as a Simulator's chunk would be)
+        out_x = np.empty((n_lanes, rows if record_state else 1, N_STATE))
+        out_wheel = np.empty((n_lanes, rows, N_WHEEL_ROWS, 8))
+        out_aero = np.empty((n_lanes, rows, N_AERO))
         steps, nrec = np.zeros(n_lanes, dtype=np.int64), np.zeros(n_lanes, dtype=np.int64)
         args = (
             n_steps,
@@ -1040,7 +1052,24 @@ class BatchSimulator:
             sim.t_s += k * sim.dt_s
             sim.s_m += k * sim.dt_s * float(speed[j])
             t = t0 + np.arange(r) * record_every * sim.dt_s
-            x_rec = out_x[:r, j] if record_state else sim.x[None, :].copy()
+            x_rec = out_x[j, :r] if record_state else sim.x[None, :].copy()
             status_t = float(sim.events[EV_STATUS_T]) if st != STATUS_OK else math.nan
-            chunks.append(Chunk(t, x_rec, out_wheel[:r, j], out_aero[:r, j], st, status_t))
+            chunks.append(Chunk(t, x_rec, out_wheel[j, :r], out_aero[j, :r], st, status_t))
         return chunks
+
+
+def packed_instruction_counts(stage) -> dict[str, int]:
+    """Vector instruction counts of a fresh (uncached) compile of a block stage such as
+    :func:`batch_contact`: packed double arithmetic on ``ymm``/``zmm`` registers (across
+    lanes) against scalar double arithmetic. For the tests and the benchmark."""
+    import re
+
+    fresh = njit(**dict(JIT_BATCH, cache=False))(stage.py_func)
+    fresh(np.ones(N_ROWS * W))
+    asm = next(iter(fresh.inspect_asm().values()))
+    arith = r"(?:add|sub|mul|div|sqrt|min|max|fmadd\w*)"
+    return {
+        "packed": len(re.findall(rf"\bv{arith}pd\s[^\n]*%[yz]mm", asm)),
+        "zmm": len(re.findall(rf"\bv{arith}pd\s[^\n]*%zmm", asm)),
+        "scalar": len(re.findall(rf"\bv{arith}sd\s", asm)),
+    }
