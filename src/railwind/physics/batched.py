@@ -1,29 +1,33 @@
 """Batched RK4: many independent vehicles per kernel call, vectorised across vehicles.
 
 Each vehicle (a *lane*) has its own state, parameters, speed, curvature, cant, irregularities and
-wind; they share the time step and the aerodynamic table. The data are struct-of-arrays with the
-lane as the last (contiguous) axis, and every hot loop is ``for v in range(n)`` over lanes with a
-straight-line body: the contact, saturation, flange and bump-stop cases are selects, so LLVM
-vectorises the loop across vehicles (packed ``ymm``/``zmm`` instructions; ``benchmarks/
-bench_core.py`` and ``tests/physics/test_batched.py`` check the assembly).
+wind; they share the time step and the aerodynamic table. Lanes are grouped in blocks of
+:data:`W`; a block's data live in one flat *arena* in which row ``r`` of lane ``v`` sits at
+``r * W + v`` (struct-of-arrays with a compile-time lane stride), and every hot loop is
+``for v in range(W)`` over lanes with a straight-line body: contact, saturation, flange and
+bump-stop cases are selects, so LLVM vectorises the loops across vehicles (packed ``ymm``
+instructions; :func:`packed_instruction_counts`, the tests and ``benchmarks/bench_core.py``
+check the assembly).
 
 **Bit-identical lanes.** The loop bodies call the same small njit laws as the scalar kernel
-(:func:`~railwind.physics.equations.unit_loads`, :func:`~railwind.physics.equations.
-wheelset_loads`, ...), accumulate the generalised forces in the same order and use no fast-math,
-so a lane computes the same IEEE operations in the same order as
-:func:`~railwind.physics.integrator.rk4_integrate` and gives the same bits. The calls that do not
-vectorise (``atan2``, the aerodynamic table search, ``cos``/``sin`` of the wind angle) run in
-scalar per-lane loops with the scalar libm, so no vector math library is involved. The wind and
-rail inputs depend on time only, so the two mid-step RK4 stages share one evaluation.
+(``equations.unit_loads``, ``equations.wheelset_loads``, ``equations.call_constants``, ...),
+accumulate the generalised forces in the same order and use no fast-math, so a lane computes
+the same IEEE operations in the same order as
+:func:`railwind.physics.integrator.rk4_integrate` and gives the same bits. ``atan2`` and
+``cos``/``sin`` run in scalar loops with the scalar libm (no vector math library is involved),
+and the rail lookups are scalar too (faster here than gathers). The wind and rail inputs depend
+on time only, so the two mid-step stages share one evaluation, and a step's first stage reuses
+the previous step's last one when the two times are equal bit for bit.
 
 **Status per lane.** A lane stops at its first non-``OK`` state exactly as the scalar kernel
 does (status, step, rows and the ``events`` record of :mod:`railwind.physics.integrator`); the
-other lanes go on. A stopped lane is still computed (masked, not compacted) until all lanes stop.
+other lanes go on. A stopped lane is still computed (masked, not compacted) until all lanes of
+its block stop.
 
-**Threads.** :class:`BatchSimulator` splits the lanes into blocks of contiguous arrays and runs
-the blocks on a thread pool; the kernel is ``nogil``, so the threads run in parallel without
-numba's parallel layer (whose OpenMP backend breaks ``fork``: see docs/physics.md). The pool is
-created lazily per process, so a forked child makes its own.
+**Threads.** :class:`BatchSimulator` splits the blocks over a thread pool; the kernel is
+``nogil``, so the threads run in parallel without numba's parallel layer (whose OpenMP backend
+breaks a later ``fork``, ecosystem notes). The pool is created lazily per process id, so a
+forked child makes its own.
 """
 
 from __future__ import annotations
@@ -347,9 +351,9 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
     block arena ``a`` at its time (row L_T); both depend on time only. ``lane0`` is the block's
     first lane in the (n, Mw) wind arrays.
 
-    The rails are looked up lane by lane (scalar loads): vectorised, the lookups are gathers,
-    and with the microcode mitigation of gather data sampling ("Downfall") on these Xeons a
-    gather costs more than its scalar loads."""
+    The rails are looked up lane by lane (scalar loads from a node-major copy): vectorised
+    across lanes the lookups are 20 gathers per wheelset, and that version measured about 3x
+    slower here (150 against 45 ns per lane and evaluation, same load) than this one."""
     for v in range(W):
         nn = int(a[ix(L_IRR_N, v)])
         pi = int(a[ix(L_IRR_IDX, v)])
