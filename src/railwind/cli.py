@@ -133,7 +133,7 @@ def _print_summary(s: dict) -> None:
         where = s.get(f"{key}_wheel") or s.get(f"{key}_wheelset") or ""
         when = s.get(f"{key}_time_s")
         t.add_row(label, fmt(s.get(key)), f"{where} {'' if when is None else f'{when:.2f} s'}",
-                  "0.8")  # fmt: skip
+                  f"{s['limit']:g}")  # fmt: skip
     Console().print(t)
     typer.echo(
         f"outcome: {s['outcome']}  safe: {s['safe']}  window: {s['window_s'][0]:.2f}-"

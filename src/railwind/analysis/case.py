@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 import railwind
+from railwind.analysis.store import limit_set_key
 
 #: Bump when the row layout or the meaning of a case changes: old store files then no longer
 #: match any key and are recomputed instead of being mixed into a new table.
@@ -153,10 +154,11 @@ class Case:
 
         The code fingerprint (:func:`code_fingerprint`) makes the store a cache that cannot
         serve rows of an older model: after any change to the physics, the criteria or the row
-        layout every case is computed again.
+        layout every case is computed again. :func:`~railwind.analysis.store.limit_set_key` adds
+        the limit sets registered from outside the package (their rows differ).
         """
         payload = {"schema": STORE_SCHEMA, "railwind": railwind.__version__,
-                   "code": code_fingerprint(), "case": self.to_dict()}  # fmt: skip
+                   "code": code_fingerprint(), "case": self.to_dict(), **limit_set_key()}  # fmt: skip
         text = json.dumps(payload, sort_keys=True, allow_nan=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -192,8 +194,9 @@ def code_fingerprint() -> str:
     """Hash of the source that determines a row: physics, simulate, criteria, this module and
     the shipped coefficient tables [16 hex]."""
     root = Path(railwind.__file__).parent
-    files = sorted([*(root / "physics").glob("*.py"), root / "simulation.py", root / "criteria.py",
-                    Path(__file__), *(root / "data").glob("aero_*.csv")])  # fmt: skip
+    files = sorted([*(root / "physics").glob("*.py"), root / "simulation.py",
+                    *(root / "criteria").glob("*.py"), Path(__file__),
+                    *(root / "data").glob("aero_*.csv")])  # fmt: skip
     h = hashlib.sha256()
     for f in files:
         h.update(f.relative_to(root).as_posix().encode())
@@ -385,7 +388,7 @@ def limit_columns(result, case: Case) -> dict[str, Any]:
         ev = None
         if rec is not None:
             try:
-                ev = _aggregate(ls.evaluate(rec))
+                ev = criteria.aggregate(ls.evaluate(rec))
             except railwind.ParameterError:
                 ev = None  # e.g. a record too short for a 2 m sliding mean after an early overturn
         for crit in ls.criteria:
@@ -397,18 +400,6 @@ def limit_columns(result, case: Case) -> dict[str, Any]:
         cols[f"{name}_critical"] = None if ev is None else ev["critical"]
         cols[f"{name}_min_relative_margin"] = None if ev is None else ev["min_relative_margin"]
     return cols
-
-
-def _aggregate(crit: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """The verdict fields of :func:`railwind.criteria.evaluate_limits` from one set's criteria
-    (a test checks both agree)."""
-    critical = min(crit, key=lambda k: crit[k]["relative_margin"])
-    return {
-        "criteria": crit,
-        "passed": bool(all(c["passed"] for c in crit.values())),
-        "critical": critical,
-        "min_relative_margin": float(crit[critical]["relative_margin"]),
-    }
 
 
 def case_row(case: Case, result) -> dict[str, Any]:

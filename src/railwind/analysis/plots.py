@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-LIMIT = 0.8
+from railwind.criteria import LIMIT
+
 ANGLE_COLORS = {0.0: "black", 30.0: "tab:blue", 60.0: "tab:orange", 90.0: "tab:red"}
 CREEP_STYLES = {"nonlinear": "-", "linear": "--", "paper": ":"}
 INDICES = {
@@ -49,8 +50,8 @@ def _color(angle: float, i: int) -> str:
 
 
 def _decorate(ax, ylabel: str, ymax: float) -> None:
-    ax.axhspan(0.0, LIMIT, color="tab:green", alpha=0.08, lw=0, label="safe (< 0.8)")
-    ax.axhline(LIMIT, color="tab:red", ls="-.", lw=1.2, label="limit 0.8")
+    ax.axhspan(0.0, LIMIT, color="tab:green", alpha=0.08, lw=0, label=f"safe (< {LIMIT:g})")
+    ax.axhline(LIMIT, color="tab:red", ls="-.", lw=1.2, label=f"limit {LIMIT:g}")
     ax.set_xlabel("vehicle speed [km/h]")
     ax.set_ylabel(ylabel)
     ax.set_ylim(0.0, ymax)

@@ -10,6 +10,17 @@ Only the driving process writes (workers return records), and each file is writt
 moment, SIGKILL included, leaves only complete case files: a resumed run trusts every file it
 finds and computes only the missing keys. The log line is appended after the file is in place,
 so it never names a case whose file is missing.
+
+A case's key (:meth:`railwind.analysis.Case.key`) hashes the case, the store schema, the code
+fingerprint (the source of physics, simulate, criteria and the row layout) and
+:func:`limit_set_key`: a limit set registered from outside the package
+(:func:`railwind.criteria.register_limit_set`) adds columns to every row, so it changes every key
+and the rows stored without it are not served. With only the built-in sets the key has no limit-set
+part and is what it was before the registry was part of it.
+
+Why keys change: the code fingerprint changes with any edit of those files (so every key after an
+upgrade of the model: a resumed sweep computes again, and the runner's message says the
+fingerprints differ); the limit-set part changes when the registered sets do.
 """
 
 from __future__ import annotations
@@ -21,6 +32,22 @@ from pathlib import Path
 from typing import Any
 
 from railwind._io import atomic_write_json
+
+
+def limit_set_key() -> dict[str, str]:
+    """The limit-set part of a case key.
+
+    Returns
+    -------
+    dict
+        ``{}`` while :data:`railwind.criteria.LIMIT_SETS` holds just the built-in sets (their code
+        is in the code fingerprint), else ``{"limit_sets": <registry fingerprint, 16 hex>}`` of
+        :func:`railwind.criteria.registry_fingerprint`.
+    """
+    from railwind import criteria
+
+    fp = criteria.registry_fingerprint()
+    return {} if fp is None else {"limit_sets": fp}
 
 
 class ResultStore:

@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from railwind.criteria import LIMIT
 from railwind.envs.config import Field, choice, number, resolve_config
 from railwind.envs.speed_advisory import SpeedAdvisoryEnv
 from railwind.errors import ParameterError
@@ -185,7 +186,7 @@ class GustGame:
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.reset()
 
-    def reset(self, indices: tuple[float, float, float] | None = None, limit: float = 0.8):
+    def reset(self, indices: tuple[float, float, float] | None = None, limit: float = LIMIT):
         self.gust_ms = 0.0
         self.offset_rad = 0.0
         self.budget_left = self.config["gust_budget_ms_s"]
@@ -307,7 +308,7 @@ class AdversarialWindEnv(gym.Env):
     ## Rewards
 
     ``reward_index_growth`` + ``reward_outcome`` (:data:`ADVERSARY_REWARD_TERMS`, in ``info``):
-    the growth of the running maximum of the worst index max(Q/P, dP/P_s, abs D) / 0.8 since
+    the growth of the running maximum of the worst index max(Q/P, dP/P_s, abs D) / ``cost_limit`` (0.8) since
     the reset (so an episode's return is the worst index reached minus its start value), and a
     bonus (default 1) when the train derails, overturns or breaches a hard limit.
 

@@ -14,7 +14,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from railwind.envs._indices import I_LIFTED, I_OFFLOAD, I_OVERTURN, I_QP_INST, I_QP_MA, IndexStream
+from railwind.criteria import LIMIT
+from railwind.criteria.streaming import I_LIFTED, I_OFFLOAD, I_OVERTURN, I_QP_INST, I_QP_MA, IndexStream
 from railwind.envs.config import (
     Field,
     boolean,
@@ -168,7 +169,7 @@ def _fields() -> dict[str, Field]:
         ),
         # cost and termination
         "cost_mode": F("indicator", choice("indicator", "margin"), "per-criterion cost"),
-        "cost_limit": F(0.8, number(0.0, 2.0, low_inclusive=False), "limit of all 3 indices"),
+        "cost_limit": F(LIMIT, number(0.0, 2.0, low_inclusive=False), "limit of all 3 indices"),
         "terminate_on_violation": F(False, boolean(), "end at the first index >= cost_limit"),
         "terminate_derailment_quotient": F(
             1.2,

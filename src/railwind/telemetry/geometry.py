@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from railwind.criteria import LIMIT
 from railwind.errors import ParameterError
 from railwind.physics import dofs
 from railwind.physics.params import VehicleParams
@@ -327,7 +328,7 @@ def body_poses(
     return translation, quat_mul(track_quaternion(s, tk), rot)
 
 
-def criticality(qp: ArrayLike, offload: ArrayLike, limit: float = 0.8) -> Array:
+def criticality(qp: ArrayLike, offload: ArrayLike, limit: float = LIMIT) -> Array:
     """How close a wheel is to its limit: ``max(Q/P, dP/P_s) / limit`` [-].
 
     0 = unloaded by nothing and pushed nowhere, 1 = at the limit. A NaN Q/P with a known load

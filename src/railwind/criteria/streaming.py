@@ -8,12 +8,15 @@ step; this kernel does the same arithmetic in one pass in about 2 µs and carrie
 average's window across steps (a ring buffer of the last w - 1 samples per wheel).
 
 Definitions (identical to :mod:`railwind.criteria`, checked sample by sample in
-``tests/envs/test_indices.py``):
+``tests/criteria/test_streaming.py``):
 
 * Q/P_k = max(-s_k Q_k, 0) / P_k where P_k >= 0.05 P_s, NaN (flagged: wheel lifted) otherwise;
 * the moving average at a sample averages the valid samples of the trailing window of w samples;
   it is NaN while fewer than w samples have been seen since the reset or when fewer than
-  ceil(0.5 w) of them are valid (``criteria.moving_average`` with ``min_valid_fraction=0.5``);
+  ceil(0.5 w) of them are valid (``criteria.moving_average`` with its default
+  ``min_valid_fraction``, :data:`~railwind.criteria.windows.MIN_VALID_FRACTION`); w is
+  :data:`~railwind.criteria.windows.JNR_WINDOW_S` in samples
+  (:func:`~railwind.criteria.windows.window_samples`);
 * offload_k = (P_s - P_k) / P_s;
 * D_j = (P_L - P_R) / (P_L + P_R) per wheelset, NaN where P_L + P_R <= 0.
 """
@@ -25,8 +28,14 @@ import math
 import numpy as np
 from numba import njit
 
-from railwind.criteria import MIN_LOAD_FRACTION, WHEEL_SIGN
+from railwind.criteria.indices import MIN_LOAD_FRACTION, WHEEL_SIGN
+from railwind.criteria.windows import JNR_WINDOW_S, samples_needed, window_samples
 from railwind.physics.equations import W_P, W_Q
+
+__all__ = [
+    "I_QP_MA", "I_QP_INST", "I_OFFLOAD", "I_OVERTURN", "I_LIFTED", "I_N", "N_OUT",
+    "IndexStream", "chunk_indices",
+]  # fmt: skip
 
 # Output slots of :func:`chunk_indices`.
 I_QP_MA, I_QP_INST, I_OFFLOAD, I_OVERTURN, I_LIFTED, I_N = 0, 1, 2, 3, 4, 5
@@ -148,14 +157,14 @@ class IndexStream:
         Static wheel load [N].
     sample_dt_s : float
         Spacing of the samples fed to :meth:`update` [s].
-    window_s : float
-        Q/P averaging window [s] (0.05 s, the Japanese criterion; ``criteria.JNR_WINDOW_S``).
+    window_s : float, default :data:`~railwind.criteria.windows.JNR_WINDOW_S`
+        Q/P averaging window [s] (0.05 s, the Japanese criterion).
     """
 
-    def __init__(self, P_s_N: float, sample_dt_s: float, window_s: float = 0.05) -> None:
+    def __init__(self, P_s_N: float, sample_dt_s: float, window_s: float = JNR_WINDOW_S) -> None:
         self.P_s_N = float(P_s_N)
-        self.window = max(1, int(round(window_s / sample_dt_s)))
-        self.need = max(1, math.ceil(0.5 * self.window - 1e-12))
+        self.window = window_samples(window_s, sample_dt_s)
+        self.need = samples_needed(self.window)
         self.ring = np.zeros((self.window, 8))
         self.ring_valid = np.zeros((self.window, 8))
         self.state = np.zeros(2, dtype=np.int64)

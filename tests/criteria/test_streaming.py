@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from railwind import criteria
-from railwind.envs._indices import I_LIFTED, I_OFFLOAD, I_OVERTURN, I_QP_INST, I_QP_MA, IndexStream
+from railwind.criteria.streaming import I_LIFTED, I_OFFLOAD, I_OVERTURN, I_QP_INST, I_QP_MA, IndexStream
 
 P_S = 16203.0
 DT = 5e-4

@@ -1,0 +1,193 @@
+"""The wheel forces of one run restricted to its statistics window, and located maxima."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from railwind.criteria.indices import _static_load, _wheel_array
+from railwind.criteria.windows import speed_array
+from railwind.errors import ParameterError, check_range
+from railwind.physics import dofs
+
+__all__ = ["LoadRecord", "Maximum", "max_of"]
+
+
+@dataclass(frozen=True)
+class LoadRecord:
+    """Wheel forces of one run restricted to the statistics window.
+
+    Build with :meth:`from_arrays`, which validates shapes, the time step and the window.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray, shape (n,)
+        Sample times in the window [s].
+    P_N, Q_N : numpy.ndarray, shape (n, 8)
+        Wheel vertical and lateral forces [N].
+    P_s_N : float
+        Static wheel load [N].
+    dt_s : float
+        Sample step [s].
+    window_s : tuple of float
+        Start and end of the statistics window [s] (first and last sample time).
+    speed_ms : numpy.ndarray or None, shape (n,)
+        Running speed [m/s] if given.
+    flange_N : numpy.ndarray or None, shape (n, 8)
+        Flange forces [N] if given.
+    """
+
+    t_s: NDArray[np.float64]
+    P_N: NDArray[np.float64]
+    Q_N: NDArray[np.float64]
+    P_s_N: float
+    dt_s: float
+    window_s: tuple[float, float]
+    speed_ms: NDArray[np.float64] | None = None
+    flange_N: NDArray[np.float64] | None = None
+
+    @classmethod
+    def from_arrays(
+        cls,
+        t_s: ArrayLike,
+        P_N: ArrayLike,
+        Q_N: ArrayLike,
+        P_s_N: float,
+        *,
+        window_start_s: float,
+        dt_s: float,
+        window_end_s: float | None = None,
+        speed_ms: ArrayLike | None = None,
+        flange_N: ArrayLike | None = None,
+    ) -> LoadRecord:
+        """Validate full-run arrays and keep the samples with start <= t <= end.
+
+        Parameters
+        ----------
+        t_s : array_like, shape (n,)
+            Sample times [s], increasing at the constant step ``dt_s``.
+        P_N, Q_N : array_like, shape (n, 8)
+            Wheel vertical and lateral forces [N]; NaN marks invalid samples.
+        P_s_N : float
+            Static wheel load [N].
+        window_start_s, window_end_s : float
+            Statistics window [s]; ``window_end_s`` defaults to the last sample.
+        dt_s : float
+            Sample step [s].
+        speed_ms : float or array_like, shape (n,), optional
+            Running speed [m/s], > 0.
+        flange_N : array_like, shape (n, 8), optional
+            Flange forces [N].
+
+        Raises
+        ------
+        ParameterError
+            On wrong shapes, infinite values, a time axis that is not increasing at ``dt_s``,
+            or an empty window.
+        """
+        t = np.asarray(t_s, dtype=float)
+        if t.ndim != 1 or t.size == 0:
+            raise ParameterError(f"t_s must be a non-empty 1-D array, got shape {t.shape}")
+        if not np.isfinite(t).all():
+            raise ParameterError("t_s contains non-finite values")
+        P = _wheel_array("P_N", P_N)
+        Q = _wheel_array("Q_N", Q_N)
+        for name, a in (("P_N", P), ("Q_N", Q)):
+            if a.shape != (t.size, dofs.N_WHEELS):
+                raise ParameterError(
+                    f"{name} must have shape ({t.size}, {dofs.N_WHEELS}) to match t_s, got {a.shape}"
+                )
+        P_s = _static_load(P_s_N)
+        dt = check_range("dt_s", dt_s, 0.0, None, unit="s")
+        if t.size > 1:
+            steps = np.diff(t)
+            if not np.allclose(steps, dt, rtol=1e-6, atol=1e-9 * dt):
+                worst = float(steps[np.argmax(np.abs(steps - dt))])
+                raise ParameterError(
+                    f"t_s must be increasing at the constant step dt_s={dt_s!r} s; "
+                    f"found a step of {worst!r} s"
+                )
+        start = check_range("window_start_s", window_start_s, None, None, unit="s")
+        end = (
+            float(t[-1])
+            if window_end_s is None
+            else check_range("window_end_s", window_end_s, None, None, unit="s")
+        )
+        tol = 1e-6 * dt
+        sel = (t >= start - tol) & (t <= end + tol)
+        if not sel.any():
+            raise ParameterError(
+                f"the statistics window [{start:g}, {end:g}] s contains no samples; "
+                f"t_s covers [{t[0]:g}, {t[-1]:g}] s"
+            )
+        v = None if speed_ms is None else speed_array(speed_ms, t.size)[sel]
+        F = None
+        if flange_N is not None:
+            F = _wheel_array("flange_N", flange_N)
+            if F.shape != P.shape:
+                raise ParameterError(f"flange_N must have shape {P.shape}, got {F.shape}")
+            F = F[sel]
+        ts = t[sel]
+        return cls(
+            t_s=ts,
+            P_N=P[sel],
+            Q_N=Q[sel],
+            P_s_N=P_s,
+            dt_s=dt,
+            window_s=(float(ts[0]), float(ts[-1])),
+            speed_ms=v,
+            flange_N=F,
+        )
+
+
+#: Values within this relative distance of the maximum count as ties (round-off of the sums).
+_TIE_RTOL = 1e-9
+
+
+def _argmax(values: NDArray[np.float64], what: str) -> tuple[int, int]:
+    """(time index, column index) of the NaN-ignoring maximum of a (n, m) array.
+
+    Ties (within ``_TIE_RTOL``) go to the earliest time, then the lowest column.
+    """
+    finite = np.isfinite(values)
+    if not finite.any():
+        raise ParameterError(f"{what} is undefined (NaN) at every sample of the window")
+    top = float(np.max(values, where=finite, initial=-np.inf))
+    near = finite & (values >= top - _TIE_RTOL * max(abs(top), 1e-300))
+    flat = int(np.argmax(near))  # C order: first time, then first column
+    return flat // values.shape[1], flat % values.shape[1]
+
+
+@dataclass(frozen=True)
+class Maximum:
+    """A located maximum of an index record.
+
+    Attributes
+    ----------
+    value : float
+        The maximum [unit of the index].
+    time_s : float
+        Sample time of the maximum [s].
+    where : str
+        Name of the column (wheel, wheelset, bogie, bogie side or car).
+    index : tuple of int
+        (time index, column index) in the record.
+    """
+
+    value: float
+    time_s: float
+    where: str
+    index: tuple[int, int]
+
+
+def max_of(values: NDArray[np.float64], t: NDArray[np.float64], names: tuple[str, ...], what: str) -> Maximum:
+    """The NaN-ignoring maximum of ``values`` (n,) or (n, m) with its time and column name.
+
+    Ties go to the earliest time, then the lowest column; ParameterError names ``what`` if every
+    sample is NaN.
+    """
+    v = values if values.ndim == 2 else values[:, None]
+    i, j = _argmax(v, what)
+    return Maximum(float(v[i, j]), float(t[i]), str(names[j]), (i, j))
