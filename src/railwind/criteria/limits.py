@@ -286,10 +286,10 @@ def evaluate_limits(
         P_N,
         Q_N,
         P_s_N,
+        speed_ms=speed_ms,
         window_start_s=window_start_s,
         dt_s=dt_s,
         window_end_s=window_end_s,
-        speed_ms=speed_ms,
     )
     verdict = aggregate(ls.evaluate(rec))
     return {

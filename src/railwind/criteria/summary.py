@@ -65,9 +65,9 @@ def summarize(
     Q_N: ArrayLike,
     P_s_N: float,
     *,
+    flange_N: ArrayLike | None = None,
     window_start_s: float,
     dt_s: float,
-    flange_N: ArrayLike | None = None,
     limit: float = LIMIT,
     window_end_s: float | None = None,
 ) -> dict[str, Any]:
@@ -87,8 +87,8 @@ def summarize(
         Sample step [s].
     flange_N : array_like, shape (n, 8), optional
         Flange forces [N]; a wheel is in flange contact where it is non-zero.
-    limit : float, default 0.8
-        Limit of the three headline indices; ``safe`` means all three maxima are below it.
+    limit : float, default :data:`~railwind.criteria.LIMIT` (0.8)
+        Limit of the three headline indices [-]; ``safe`` means all three maxima are below it.
     window_end_s : float, optional
         End of the window [s]; default the last sample.
 
