@@ -145,28 +145,6 @@ def test_rrd_recording_of_unsafe_cases(tmp_path, compiled):
     assert len(files) == 1 and files[0].name.startswith("v120_a90_U35") and files[0].stat().st_size > 0
 
 
-def test_analysis_never_imports_envs():
-    import ast
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    import railwind.analysis
-
-    # statically: no module of the analyzer imports railwind.envs (dependencies run one way)
-    for path in Path(railwind.analysis.__file__).parent.glob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])  # fmt: skip
-            assert not any(n.startswith("railwind.envs") for n in names), (path.name, names)
-    # at run time: the analyzer and the CLI load none of the optional heavy stacks
-    code = ("import sys, railwind.analysis, railwind.analysis.cli, railwind.cli;"
-            "print([m for m in ('gymnasium', 'stable_baselines3', 'rerun', 'distributed', 'torch') "
-            "if m in sys.modules])")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
-
-
 def test_missing_dask_gives_install_hint(monkeypatch):
     import sys
 

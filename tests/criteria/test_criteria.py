@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -431,12 +429,3 @@ def test_shape_errors_name_the_argument():
         cr.evaluate_limits("en14363", t, P, Q, P_S, speed_ms=0.0, window_start_s=0.0, dt_s=DT)
     with pytest.raises(ParameterError, match="less than the 2 m"):
         cr.evaluate_limits("en14363", t, P, Q, P_S, speed_ms=10.0, window_start_s=0.0, dt_s=DT)
-
-
-def test_criteria_imports_no_rl_or_viz_stack():
-    code = (
-        "import sys, railwind.criteria; "
-        "bad = [m for m in ('gymnasium', 'rerun', 'stable_baselines3') if m in sys.modules]; "
-        "sys.exit(1 if bad else 0)"
-    )
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -1,5 +1,6 @@
 """Registration: ids exist after `import railwind` / `import railwind.envs` in fresh processes,
-before or after gymnasium is imported, idempotently; `railwind.physics` stays gymnasium-free."""
+before or after gymnasium is imported, idempotently (the layering: pyproject's import-linter
+contracts and tests/test_layering.py)."""
 
 from __future__ import annotations
 
@@ -14,15 +15,6 @@ def _run(code: str) -> str:
                          capture_output=True, text=True)  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     return out.stdout
-
-
-def test_physics_and_envs_packages_do_not_import_gymnasium():
-    _run(
-        "import sys, railwind.physics.simulator, railwind.criteria, railwind.envs, "
-        "railwind.envs.route\n"
-        "heavy = [m for m in ('gymnasium', 'stable_baselines3', 'rerun') if m in sys.modules]\n"
-        "assert not heavy, heavy"
-    )
 
 
 @pytest.mark.parametrize("first", ["railwind", "gymnasium"])

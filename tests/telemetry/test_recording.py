@@ -6,7 +6,6 @@ import dataclasses
 import math
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -38,20 +37,6 @@ def _rows_of(result, rate_hz=50.0):
 
 def _same(a, b, **kw):
     np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), equal_nan=True, **kw)
-
-
-def test_import_railwind_does_not_load_rerun_or_gymnasium():
-    code = (
-        "import sys, railwind, railwind.simulation, railwind.telemetry;"
-        "bad = [m for m in ('rerun', 'gymnasium') if m in sys.modules];"
-        "assert not bad, bad"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_recording_module_does_not_need_gymnasium():
-    code = "import sys, railwind.telemetry.recording;assert 'gymnasium' not in sys.modules"
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_entity_paths_mirror_the_vehicle(worst_entities):
