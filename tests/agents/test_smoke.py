@@ -36,6 +36,7 @@ def lagrangian_run(tmp_path_factory) -> Path:
     return run
 
 
+@pytest.mark.slow
 def test_train_saves_the_run_files(lagrangian_run: Path) -> None:
     for name in ("config.yml", "args.yml", "command.txt", "model.zip", "vecnormalize.pkl",
                  "episodes.csv", "lagrange.csv", "train_summary.json"):  # fmt: skip
@@ -50,6 +51,7 @@ def test_train_saves_the_run_files(lagrangian_run: Path) -> None:
     assert rows and all(float(r["lambda"]) >= 0.0 for r in rows)
 
 
+@pytest.mark.slow
 def test_evaluate_runs_baselines_and_the_model(lagrangian_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "eval"
     proc = _run("evaluate.py", "--policies", "line_speed", "fixed:60", "cwc", str(lagrangian_run),
@@ -69,6 +71,7 @@ def test_evaluate_runs_baselines_and_the_model(lagrangian_run: Path, tmp_path: P
     assert (out / "figures" / "tradeoff.png").is_file()
 
 
+@pytest.mark.slow
 def test_sac_and_the_adversary_train_and_evaluate(tmp_path: Path) -> None:
     sac = tmp_path / "sac_0"
     _run("train.py", "--algo", "sac", "--n-timesteps", "24", "--n-envs", "1", "--hp", "learning_starts=8",

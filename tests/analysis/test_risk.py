@@ -55,6 +55,7 @@ def test_always_safe_and_always_unsafe(tmp_path, engine, compiled):
     assert list(conv["n"]) == list(range(1, n + 1)) and (conv["p"] == 1.0).all()
 
 
+@pytest.mark.slow
 def test_interval_covers_a_larger_runs_estimate(tmp_path, engine, compiled):
     # an operating point with an intermediate probability (about 0.3-0.6 of offload > 0.8)
     point = dict(speed_kmh=200.0, wind_speed_ms=11.0, wind_angle_deg=90.0, irregularities="low",

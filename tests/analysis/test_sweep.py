@@ -56,6 +56,7 @@ def _count(out) -> int:
     return len([p for p in d.glob("*.json") if not p.name.startswith(".")]) if d.is_dir() else 0
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path, compiled):
     grid = SweepGrid(**SMALL)
     n = len(grid.cases())
@@ -157,6 +158,7 @@ def test_missing_dask_gives_install_hint(monkeypatch):
         make_engine(scheduler="tcp://127.0.0.1:8786")
 
 
+@pytest.mark.slow
 def test_model_failures_are_rows_but_not_stored(tmp_path, monkeypatch):
     from railwind.analysis import case as case_mod
     from railwind.errors import ParameterError, SimulationDiverged

@@ -104,6 +104,7 @@ def test_same_seed_bit_identical_and_different_seeds_differ():
     assert np.array_equal(v1, e2.sim.irregularities.values)
 
 
+@pytest.mark.slow
 def test_same_seed_bit_identical_in_a_spawned_process():
     code = (
         f"import sys; sys.path.insert(0, {str(REPO)!r});"

@@ -39,6 +39,7 @@ def test_make_vec_async_in_spawned_workers(env_id):
     envs.close()
 
 
+@pytest.mark.slow
 def test_sb3_dummy_and_subproc_vec_env():
     dummy = make_vec_env("railwind/SpeedAdvisory-v0", n_envs=2, seed=0, env_kwargs=SHORT,
                          vec_env_cls=DummyVecEnv)  # fmt: skip

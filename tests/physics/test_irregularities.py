@@ -175,6 +175,7 @@ def _eval_in_njit(s0, ds, values, slopes, s, out_v, out_s):
         out_s[:, j] = os_
 
 
+@pytest.mark.slow
 def test_hermite_inlined_in_njit_equals_evaluate():
     # Expected: same cubic when called (inlined) from another njit function: 1e-15 agreement.
     p = generate_irregularities("high", 12, 150.0, channels="full")

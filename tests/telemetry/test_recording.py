@@ -19,7 +19,6 @@ from railwind.telemetry import (
     Trajectory,
     paths,
     record_result,
-    record_sweep_case,
     sweep_case_name,
     write_trajectory,
 )
@@ -194,15 +193,9 @@ def test_full_rate_option_keeps_every_sample(worst_result, tmp_path):
     assert e["dofs/c.y"].times["sim_time"].size == worst_result.t_s.size
 
 
-def test_sweep_case_naming_and_only_unsafe(worst_result, tmp_path):
+def test_sweep_case_naming(worst_result):
     name = sweep_case_name(worst_result.config)
     assert name == "v300_wind90deg_17.2ms_R6250_irr-low_creep-nonlinear_seed0"
-    safe = worst_result.safe
-    got = record_sweep_case(worst_result, tmp_path, only_unsafe=True)
-    assert (got is None) == safe
-    got = record_sweep_case(worst_result, tmp_path, exaggeration=5.0)
-    assert got == tmp_path / f"{name}.rrd" and got.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == [f"{name}.rrd"]  # no temporary left
 
 
 @pytest.mark.parametrize(

@@ -84,111 +84,114 @@ SETTLE_S = 3.0  # [s] fallback start: settle on a calm perfect track (see _start
 IRREGULARITY_MARGIN_M = 60.0  # [m] rails beyond the route end (front wheelset, last step)
 
 
+#: The environment's settings: default, check and one-line doc of each key (module-level data).
+FIELDS: dict[str, Field] = {
+    # track and timing
+    "route": Field("default", lambda k, v: v, "built-in route name, .toml path, dict or Route"),
+    "control_dt_s": Field(
+        0.1,
+        number(0.0, 10.0, low_inclusive=False, unit="s"),
+        "control interval [s]; integer multiple of physics_dt_s",
+    ),
+    "physics_dt_s": Field(
+        5e-4,
+        number(0.0, 0.01, low_inclusive=False, unit="s"),
+        "RK4 step [s] (spec §14.1: 5e-4 s with the Hertz-like contact)",
+    ),
+    "time_limit_s": Field(
+        600.0,
+        number(0.0, 36000.0, low_inclusive=False, unit="s"),
+        "episode time limit [s] (truncation)",
+    ),
+    # train
+    "initial_speed_kmh": Field(
+        80.0,
+        number_or_range(0.0, 400.0, unit="km/h"),
+        "start speed [km/h], or [low, high] drawn uniformly",
+    ),
+    "max_speed_kmh": Field(
+        160.0, number(10.0, 400.0, unit="km/h"), "speed cap [km/h] (traction cuts out above)"
+    ),
+    "max_traction_ms2": Field(
+        0.3,
+        number(0.0, 5.0, low_inclusive=False, unit="m/s^2"),
+        "acceleration at action +1 [m/s^2]",
+    ),
+    "max_braking_ms2": Field(
+        0.6,
+        number(0.0, 5.0, low_inclusive=False, unit="m/s^2"),
+        "deceleration at action -1 [m/s^2]",
+    ),
+    "preset": Field("appendix2", choice(*PRESETS), "vehicle parameter preset"),
+    "switches": Field("physical", choice(*SWITCH_PRESETS), "model switch set (spec §0)"),
+    "creep": Field(None, optional(choice(*CREEP_MODELS)), "override of the creep law"),
+    "aero_table": Field("sin2", choice(*TABLE_NAMES), "aerodynamic coefficient table"),
+    # disturbances
+    "irregularities": Field(
+        "low",
+        choice(*IRREGULARITY_CHOICES),
+        "ORE B176 level; 'random': low or high with equal odds",
+    ),
+    "irregularity_channels": Field("default", choice("default", "full"), "spec §14.10"),
+    "wind_speed_ms": Field(
+        None,
+        optional(number_or_range(0.0, 60.0, unit="m/s")),
+        "mean wind [m/s]; None: Weibull; [low, high]: uniform",
+    ),
+    "wind_weibull_scale_ms": Field(
+        8.0, number(0.0, 40.0, low_inclusive=False, unit="m/s"), "Weibull scale c [m/s]"
+    ),
+    "wind_weibull_shape": Field(2.0, number(0.5, 10.0), "Weibull shape k"),
+    "wind_speed_max_ms": Field(30.0, number(0.0, 60.0, unit="m/s"), "clip of drawn speeds"),
+    "wind_direction_deg": Field(
+        None,
+        optional(number_or_range(-360.0, 360.0, unit="deg")),
+        "direction the wind blows to [deg]; None: uniform",
+    ),
+    "wind_direction_frame": Field(
+        "geographic", choice("geographic", "track"), "reference of wind_direction_deg"
+    ),
+    "turbulence": Field(True, boolean(), "Simiu-Scanlan turbulence (spec §7.1)"),
+    "gust_rate_per_min": Field(0.5, number(0.0, 60.0), "discrete gusts per minute (Poisson)"),
+    "gust_peak_factor": Field(
+        (1.5, 3.0),
+        number_or_range(0.0, 10.0),
+        "peak factor g of discrete gusts, or [low, high]",
+    ),
+    # sensors
+    "anemometer_noise_ms": Field(0.5, number(0.0, 10.0, unit="m/s"), "std of anemometer noise"),
+    "index_noise_std": Field(0.0, number(0.0, 1.0), "std of noise on the index estimates"),
+    "preview_m": Field(
+        (100.0, 250.0, 500.0, 1000.0),
+        number_list(0.0, 10000.0, max_len=8, increasing=True),
+        "preview distances ahead of the car CG [m]",
+    ),
+    # cost and termination
+    "cost_mode": Field("indicator", choice("indicator", "margin"), "per-criterion cost"),
+    "cost_limit": Field(LIMIT, number(0.0, 2.0, low_inclusive=False), "limit of all 3 indices"),
+    "terminate_on_violation": Field(False, boolean(), "end at the first index >= cost_limit"),
+    "terminate_derailment_quotient": Field(
+        1.2,
+        optional(number(0.0, 10.0, low_inclusive=False)),
+        "hard limit on the 0.05 s Q/P; None: off",
+    ),
+    "terminate_on_wheel_lift": Field(False, boolean(), "hard limit: any wheel below 0.05 P_s"),
+    # reward
+    "reward_progress_weight": Field(1.0, number(0.0, 1e3), "weight of the progress term"),
+    "reward_overspeed_weight": Field(5.0, number(0.0, 1e3), "weight of the overspeed term"),
+    "reward_accel_weight": Field(0.01, number(0.0, 1e3), "weight of (a / 1 m/s^2)^2"),
+    "reward_jerk_weight": Field(0.01, number(0.0, 1e3), "weight of (jerk / 1 m/s^3)^2"),
+    "reward_lateral_weight": Field(0.01, number(0.0, 1e3), "weight of (a_nc / 1 m/s^2)^2"),
+    "reward_termination": Field(-10.0, number(-1e6, 0.0), "reward at a terminal outcome"),
+    "reward_cost_weight": Field(0.0, number(0.0, 1e6), "reward -= weight * cost"),
+}
+
+
 def _fields() -> dict[str, Field]:
-    F = Field
-    return {
-        # track and timing
-        "route": F("default", lambda k, v: v, "built-in route name, .toml path, dict or Route"),
-        "control_dt_s": F(
-            0.1,
-            number(0.0, 10.0, low_inclusive=False, unit="s"),
-            "control interval [s]; integer multiple of physics_dt_s",
-        ),
-        "physics_dt_s": F(
-            5e-4,
-            number(0.0, 0.01, low_inclusive=False, unit="s"),
-            "RK4 step [s] (spec §14.1: 5e-4 s with the Hertz-like contact)",
-        ),
-        "time_limit_s": F(
-            600.0,
-            number(0.0, 36000.0, low_inclusive=False, unit="s"),
-            "episode time limit [s] (truncation)",
-        ),
-        # train
-        "initial_speed_kmh": F(
-            80.0,
-            number_or_range(0.0, 400.0, unit="km/h"),
-            "start speed [km/h], or [low, high] drawn uniformly",
-        ),
-        "max_speed_kmh": F(
-            160.0, number(10.0, 400.0, unit="km/h"), "speed cap [km/h] (traction cuts out above)"
-        ),
-        "max_traction_ms2": F(
-            0.3,
-            number(0.0, 5.0, low_inclusive=False, unit="m/s^2"),
-            "acceleration at action +1 [m/s^2]",
-        ),
-        "max_braking_ms2": F(
-            0.6,
-            number(0.0, 5.0, low_inclusive=False, unit="m/s^2"),
-            "deceleration at action -1 [m/s^2]",
-        ),
-        "preset": F("appendix2", choice(*PRESETS), "vehicle parameter preset"),
-        "switches": F("physical", choice(*SWITCH_PRESETS), "model switch set (spec §0)"),
-        "creep": F(None, optional(choice(*CREEP_MODELS)), "override of the creep law"),
-        "aero_table": F("sin2", choice(*TABLE_NAMES), "aerodynamic coefficient table"),
-        # disturbances
-        "irregularities": F(
-            "low",
-            choice(*IRREGULARITY_CHOICES),
-            "ORE B176 level; 'random': low or high with equal odds",
-        ),
-        "irregularity_channels": F("default", choice("default", "full"), "spec §14.10"),
-        "wind_speed_ms": F(
-            None,
-            optional(number_or_range(0.0, 60.0, unit="m/s")),
-            "mean wind [m/s]; None: Weibull; [low, high]: uniform",
-        ),
-        "wind_weibull_scale_ms": F(
-            8.0, number(0.0, 40.0, low_inclusive=False, unit="m/s"), "Weibull scale c [m/s]"
-        ),
-        "wind_weibull_shape": F(2.0, number(0.5, 10.0), "Weibull shape k"),
-        "wind_speed_max_ms": F(30.0, number(0.0, 60.0, unit="m/s"), "clip of drawn speeds"),
-        "wind_direction_deg": F(
-            None,
-            optional(number_or_range(-360.0, 360.0, unit="deg")),
-            "direction the wind blows to [deg]; None: uniform",
-        ),
-        "wind_direction_frame": F(
-            "geographic", choice("geographic", "track"), "reference of wind_direction_deg"
-        ),
-        "turbulence": F(True, boolean(), "Simiu-Scanlan turbulence (spec §7.1)"),
-        "gust_rate_per_min": F(0.5, number(0.0, 60.0), "discrete gusts per minute (Poisson)"),
-        "gust_peak_factor": F(
-            (1.5, 3.0),
-            number_or_range(0.0, 10.0),
-            "peak factor g of discrete gusts, or [low, high]",
-        ),
-        # sensors
-        "anemometer_noise_ms": F(0.5, number(0.0, 10.0, unit="m/s"), "std of anemometer noise"),
-        "index_noise_std": F(0.0, number(0.0, 1.0), "std of noise on the index estimates"),
-        "preview_m": F(
-            (100.0, 250.0, 500.0, 1000.0),
-            number_list(0.0, 10000.0, max_len=8, increasing=True),
-            "preview distances ahead of the car CG [m]",
-        ),
-        # cost and termination
-        "cost_mode": F("indicator", choice("indicator", "margin"), "per-criterion cost"),
-        "cost_limit": F(LIMIT, number(0.0, 2.0, low_inclusive=False), "limit of all 3 indices"),
-        "terminate_on_violation": F(False, boolean(), "end at the first index >= cost_limit"),
-        "terminate_derailment_quotient": F(
-            1.2,
-            optional(number(0.0, 10.0, low_inclusive=False)),
-            "hard limit on the 0.05 s Q/P; None: off",
-        ),
-        "terminate_on_wheel_lift": F(False, boolean(), "hard limit: any wheel below 0.05 P_s"),
-        # reward
-        "reward_progress_weight": F(1.0, number(0.0, 1e3), "weight of the progress term"),
-        "reward_overspeed_weight": F(5.0, number(0.0, 1e3), "weight of the overspeed term"),
-        "reward_accel_weight": F(0.01, number(0.0, 1e3), "weight of (a / 1 m/s^2)^2"),
-        "reward_jerk_weight": F(0.01, number(0.0, 1e3), "weight of (jerk / 1 m/s^3)^2"),
-        "reward_lateral_weight": F(0.01, number(0.0, 1e3), "weight of (a_nc / 1 m/s^2)^2"),
-        "reward_termination": F(-10.0, number(-1e6, 0.0), "reward at a terminal outcome"),
-        "reward_cost_weight": F(0.0, number(0.0, 1e6), "reward -= weight * cost"),
-    }
+    """A copy of :data:`FIELDS` (for variants that extend the table)."""
+    return dict(FIELDS)
 
 
-FIELDS: dict[str, Field] = _fields()
 _RESET_OPTIONS = ("initial_speed_kmh", "wind_speed_ms", "wind_direction_deg", "irregularities")
 
 
@@ -634,6 +637,29 @@ class SpeedAdvisoryEnv(gym.Env):
                 "call reset() before step() (and after an episode has ended)"
             )
         u, clipped = self._action_value(action)
+        s0 = self.sim.s_m
+        accel, a_prev, v_run, kappa, cant, status = self._advance_train(u)
+        costs, cost, terminated, truncated = self._judge_step(status)
+        terms = self._reward_terms(s0, v_run, kappa, cant, accel, a_prev, cost, terminated)
+        reward = 0.0
+        for name in REWARD_TERMS:
+            reward += terms[name]
+        self._needs_reset = terminated or truncated
+        obs = self._observation()
+        info = self._info()
+        info.update(terms)
+        info.update(zip(COST_TERMS, costs, strict=True))
+        info["cost"] = cost
+        info["action_clipped"] = clipped
+        info["reward"] = reward
+        return obs, float(reward), terminated, truncated, info
+
+    def _advance_train(self, u: float) -> tuple[float, float, float, float, float, int]:
+        """Apply the traction/braking ``u`` in [-1, 1] for one control step: integrate the
+        vehicle (or solve the standing train) under the step's wind and stream the indices.
+
+        Returns (acceleration [m/s^2], the previous step's [m/s^2], mean speed of the step
+        [m/s], curvature [1/m] and cant [rad] at the step's start, the integrator status)."""
         c = self.config
         dt = c["control_dt_s"]
         sim = self.sim
@@ -674,7 +700,13 @@ class SpeedAdvisoryEnv(gym.Env):
         self._steps += 1
         a_prev, self._accel = self._accel, accel
         self._speed = v1
+        return accel, a_prev, v_run, kappa, cant, status
 
+    def _judge_step(self, status: int) -> tuple[list[float], float, bool, bool]:
+        """The step's costs (per criterion and their sum) and outcome (kept in ``_outcome``);
+        returns (costs, cost, terminated, truncated)."""
+        c = self.config
+        sim = self.sim
         outcome = {1: "diverged", 2: "derailed", 3: "overturned"}.get(status, "running")
         qp, off, ovt, lifted = self._indices
         lim = c["cost_limit"]
@@ -697,13 +729,29 @@ class SpeedAdvisoryEnv(gym.Env):
             elif sim.t_s >= c["time_limit_s"] - 1e-9:
                 outcome, truncated = "time_limit", True
         self._outcome = outcome
+        return costs, cost, terminated, truncated
 
-        # reward terms (named; the reward is their sum in REWARD_TERMS order)
-        s1 = sim.s_m
+    def _reward_terms(
+        self,
+        s0: float,
+        v_run: float,
+        kappa: float,
+        cant: float,
+        accel: float,
+        a_prev: float,
+        cost: float,
+        terminated: bool,
+    ) -> dict[str, float]:
+        """The named reward terms of a step from s0 [m] (the reward is their sum in
+        :data:`REWARD_TERMS` order)."""
+        c = self.config
+        dt = c["control_dt_s"]
+        v1 = self._speed
+        s1 = self.sim.s_m
         v_lim1 = self.route.speed_limit_ms(s1)
         progress = (self.route.schedule_time_s(s1) - self.route.schedule_time_s(s0)) / dt
         a_nc = v_run * v_run * kappa - self._g * cant
-        terms = {
+        return {
             "reward_progress": c["reward_progress_weight"] * progress,
             "reward_overspeed": 0.0 - c["reward_overspeed_weight"] * max(0.0, v1 / v_lim1 - 1.0),
             "reward_accel": 0.0 - c["reward_accel_weight"] * (accel / A_REF_MS2) ** 2,
@@ -712,18 +760,6 @@ class SpeedAdvisoryEnv(gym.Env):
             "reward_termination": c["reward_termination"] if terminated else 0.0,
             "reward_cost": 0.0 - c["reward_cost_weight"] * cost,
         }
-        reward = 0.0
-        for name in REWARD_TERMS:
-            reward += terms[name]
-        self._needs_reset = terminated or truncated
-        obs = self._observation()
-        info = self._info()
-        info.update(terms)
-        info.update(zip(COST_TERMS, costs, strict=True))
-        info["cost"] = cost
-        info["action_clipped"] = clipped
-        info["reward"] = reward
-        return obs, float(reward), terminated, truncated, info
 
     def _standstill(self, kappa: float, cant: float, peak_ms: float, angle: float) -> None:
         """Wheel loads of the standing train: quasi-static equilibrium under the largest wind

@@ -16,7 +16,6 @@ from typing import Any
 
 _FROM_RECORDING = {
     "record_result",
-    "record_sweep_case",
     "sweep_case_name",
     "write_trajectory",
     "trajectory_from_result",

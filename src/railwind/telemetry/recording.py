@@ -54,7 +54,6 @@ __all__ = [
     "trajectory_from_result",
     "decimation_stride",
     "record_result",
-    "record_sweep_case",
     "sweep_case_name",
     "write_trajectory",
     "default_blueprint",
@@ -559,6 +558,120 @@ def _log_wind_arrow(
     )
 
 
+def _check_options(
+    traj: Trajectory,
+    exaggeration: float,
+    irregularity_exaggeration: float | None,
+    display_rate_hz: float | None,
+    stride: int | None,
+    wind_arrow_m_per_ms: float,
+) -> tuple[float, float, float, int]:
+    """The validated (exaggeration, irregularity exaggeration, arrow scale, stride) of
+    :func:`write_trajectory`."""
+    k = check_range("exaggeration", exaggeration, 0.0, None, unit="")
+    k_irr = (
+        k
+        if irregularity_exaggeration is None
+        else check_range("irregularity_exaggeration", irregularity_exaggeration, 0.0, None, unit="")
+    )
+    arrow = check_range(
+        "wind_arrow_m_per_ms", wind_arrow_m_per_ms, 0.0, None, low_inclusive=True, unit="m/(m/s)"
+    )
+    if stride is None:
+        stride = decimation_stride(traj.t_s, display_rate_hz)
+    elif not isinstance(stride, (int, np.integer)) or isinstance(stride, bool) or stride < 1:
+        raise ParameterError(f"stride={stride!r} must be an integer >= 1")
+    return k, k_irr, arrow, int(stride)
+
+
+def _log_indices(
+    rec: Any,
+    traj: Trajectory,
+    rows: NDArray[np.intp],
+    index: list[Any],
+    dt_full: float,
+    qp: Array | None,
+    off: Array | None,
+) -> None:
+    """The index plots with their limits, and the wheel forces: one colour per wheel."""
+    import rerun as rr
+
+    limit_t = [rr.TimeColumn(paths.TIMELINE, duration=traj.t_s[rows][[0, -1]])]
+    worst = {
+        root: f"{root}/worst" in traj.scalars
+        for root in (paths.QP, paths.OFFLOAD, paths.OVERTURN)
+    }
+    limits = []
+    if qp is not None or worst[paths.QP]:
+        limits.append((paths.QP, "limit", LIMIT))
+    if off is not None or worst[paths.OFFLOAD]:
+        limits.append((paths.OFFLOAD, "limit", LIMIT))
+    if off is not None or worst[paths.OVERTURN]:
+        limits += [(paths.OVERTURN, "limit_pos", LIMIT), (paths.OVERTURN, "limit_neg", -LIMIT)]
+    for root, suffix, value in limits:
+        ent = paths.limit(root, suffix)
+        label = f"limit {value:+g}" if root == paths.OVERTURN else f"limit {value:g}"
+        _send_style(rec, ent, _style(label, _LIMIT_RGB, 2.0))
+        _send_series(rec, ent, limit_t, np.full(2, value))
+    # one colour per wheel (wheelset hue, R lighter) in every per-wheel plot
+    wheel_style = [_style(wh, _wheel_rgb(kk)) for kk, wh in enumerate(dofs.WHEEL_NAMES)]
+    if qp is not None:
+        qp_mean = (
+            criteria.derailment_quotient_moving_average(qp, dt_full) if dt_full > 0 else qp
+        )
+        for kk, wh in enumerate(dofs.WHEEL_NAMES):
+            for root, values in ((paths.QP, qp), (paths.QP_MEAN, qp_mean)):
+                _send_style(rec, f"{root}/{wh}", wheel_style[kk])
+                _send_series(rec, f"{root}/{wh}", index, values[rows, kk])
+    if traj.P_N is not None:
+        d = criteria.overturn_factor(traj.P_N, "wheelset")
+        for kk, wh in enumerate(dofs.WHEEL_NAMES):
+            for root, values in ((paths.OFFLOAD, off), (paths.FORCES_P, traj.P_N)):
+                _send_style(rec, f"{root}/{wh}", wheel_style[kk])
+                _send_series(rec, f"{root}/{wh}", index, values[rows, kk])
+        for j, ws in enumerate(dofs.WHEELSETS):
+            _send_style(rec, f"{paths.OVERTURN}/{ws}", _style(ws, _WHEELSET_RGB[j]))
+            _send_series(rec, f"{paths.OVERTURN}/{ws}", index, d[rows, j])
+    if traj.Q_N is not None:
+        for kk, wh in enumerate(dofs.WHEEL_NAMES):
+            _send_style(rec, f"{paths.FORCES_Q}/{wh}", wheel_style[kk])
+            _send_series(rec, f"{paths.FORCES_Q}/{wh}", index, traj.Q_N[rows, kk])
+
+
+def _log_channels(
+    rec: Any, traj: Trajectory, rows: NDArray[np.intp], index: list[Any], s_car_full: Array
+) -> None:
+    """The DOFs, the motion, wind and aero channels, and the env's scalars (thinned to ``rows``)."""
+    # DOFs by name (unstyled: the viewer names a series by its last path part, "c.phi",
+    # and the DOF views' titles carry the units)
+    if traj.x is not None:
+        for i, name in enumerate(dofs.DOF_NAMES):
+            _send_series(rec, paths.dof(name), index, traj.x[rows, i])
+
+    # motion, wind, aero
+    single = [
+        (paths.SPEED_KMH, "speed [km/h]", traj.speed_kmh),
+        (paths.ARC_LENGTH_M, "arc length s [m]", s_car_full),
+        (paths.WIND_SPEED, "wind speed U+u [m/s]", traj.wind_speed_ms),
+        (paths.WIND_YAW, "relative-wind yaw [deg]", traj.yaw_deg),
+        (paths.WIND_ANGLE, "angle of attack theta_w [deg]", traj.wind_angle_deg),
+    ]
+    if traj.aero is not None:
+        single += [
+            (ent, name, traj.aero[:, j]) for j, (name, ent) in enumerate(paths.AERO.items())
+        ]
+    for i, (ent, name, values) in enumerate(single):
+        if values is None:
+            continue
+        _send_style(rec, ent, _style(name, _WHEELSET_RGB[i % len(_WHEELSET_RGB)]))
+        _send_series(rec, ent, index, np.asarray(values, dtype=np.float64)[rows])
+    worst_style = _style("worst (env)", _WORST_RGB, 2.0)
+    for ent, values in sorted(traj.scalars.items()):  # env terms: default names and colours
+        if ent.startswith("indices/") and ent.endswith("/worst"):
+            _send_style(rec, ent, worst_style)
+        _send_series(rec, ent, index, values[rows])
+
+
 def write_trajectory(
     traj: Trajectory,
     path: str | os.PathLike,
@@ -609,20 +722,10 @@ def write_trajectory(
     """
     import rerun as rr
 
-    k = check_range("exaggeration", exaggeration, 0.0, None, unit="")
-    k_irr = (
-        k
-        if irregularity_exaggeration is None
-        else check_range("irregularity_exaggeration", irregularity_exaggeration, 0.0, None, unit="")
+    k, k_irr, arrow, stride = _check_options(
+        traj, exaggeration, irregularity_exaggeration, display_rate_hz, stride, wind_arrow_m_per_ms
     )
-    arrow = check_range(
-        "wind_arrow_m_per_ms", wind_arrow_m_per_ms, 0.0, None, low_inclusive=True, unit="m/(m/s)"
-    )
-    if stride is None:
-        stride = decimation_stride(traj.t_s, display_rate_hz)
-    elif not isinstance(stride, (int, np.integer)) or isinstance(stride, bool) or stride < 1:
-        raise ParameterError(f"stride={stride!r} must be an integer >= 1")
-    rows = _rows(traj.n, int(stride))
+    rows = _rows(traj.n, stride)
     t = traj.t_s[rows]
     dt_full = float(np.median(np.diff(traj.t_s))) if traj.n > 1 else 0.0
     rate = 1.0 / (dt_full * stride) if dt_full > 0 else float("nan")
@@ -680,76 +783,8 @@ def write_trajectory(
         if traj.wind_speed_ms is not None:
             _log_wind_arrow(rec, traj, rows, index, s_car, arrow)
 
-        # index plots with their limits
-        limit_t = [rr.TimeColumn(paths.TIMELINE, duration=t[[0, -1]])]
-        worst = {
-            root: f"{root}/worst" in traj.scalars
-            for root in (paths.QP, paths.OFFLOAD, paths.OVERTURN)
-        }
-        limits = []
-        if qp is not None or worst[paths.QP]:
-            limits.append((paths.QP, "limit", LIMIT))
-        if off is not None or worst[paths.OFFLOAD]:
-            limits.append((paths.OFFLOAD, "limit", LIMIT))
-        if off is not None or worst[paths.OVERTURN]:
-            limits += [(paths.OVERTURN, "limit_pos", LIMIT), (paths.OVERTURN, "limit_neg", -LIMIT)]
-        for root, suffix, value in limits:
-            ent = paths.limit(root, suffix)
-            label = f"limit {value:+g}" if root == paths.OVERTURN else f"limit {value:g}"
-            _send_style(rec, ent, _style(label, _LIMIT_RGB, 2.0))
-            _send_series(rec, ent, limit_t, np.full(2, value))
-        # one colour per wheel (wheelset hue, R lighter) in every per-wheel plot
-        wheel_style = [_style(wh, _wheel_rgb(kk)) for kk, wh in enumerate(dofs.WHEEL_NAMES)]
-        if qp is not None:
-            qp_mean = (
-                criteria.derailment_quotient_moving_average(qp, dt_full) if dt_full > 0 else qp
-            )
-            for kk, wh in enumerate(dofs.WHEEL_NAMES):
-                for root, values in ((paths.QP, qp), (paths.QP_MEAN, qp_mean)):
-                    _send_style(rec, f"{root}/{wh}", wheel_style[kk])
-                    _send_series(rec, f"{root}/{wh}", index, values[rows, kk])
-        if traj.P_N is not None:
-            d = criteria.overturn_factor(traj.P_N, "wheelset")
-            for kk, wh in enumerate(dofs.WHEEL_NAMES):
-                for root, values in ((paths.OFFLOAD, off), (paths.FORCES_P, traj.P_N)):
-                    _send_style(rec, f"{root}/{wh}", wheel_style[kk])
-                    _send_series(rec, f"{root}/{wh}", index, values[rows, kk])
-            for j, ws in enumerate(dofs.WHEELSETS):
-                _send_style(rec, f"{paths.OVERTURN}/{ws}", _style(ws, _WHEELSET_RGB[j]))
-                _send_series(rec, f"{paths.OVERTURN}/{ws}", index, d[rows, j])
-        if traj.Q_N is not None:
-            for kk, wh in enumerate(dofs.WHEEL_NAMES):
-                _send_style(rec, f"{paths.FORCES_Q}/{wh}", wheel_style[kk])
-                _send_series(rec, f"{paths.FORCES_Q}/{wh}", index, traj.Q_N[rows, kk])
-
-        # DOFs by name (unstyled: the viewer names a series by its last path part, "c.phi",
-        # and the DOF views' titles carry the units)
-        if traj.x is not None:
-            for i, name in enumerate(dofs.DOF_NAMES):
-                _send_series(rec, paths.dof(name), index, traj.x[rows, i])
-
-        # motion, wind, aero
-        single = [
-            (paths.SPEED_KMH, "speed [km/h]", traj.speed_kmh),
-            (paths.ARC_LENGTH_M, "arc length s [m]", s_car_full),
-            (paths.WIND_SPEED, "wind speed U+u [m/s]", traj.wind_speed_ms),
-            (paths.WIND_YAW, "relative-wind yaw [deg]", traj.yaw_deg),
-            (paths.WIND_ANGLE, "angle of attack theta_w [deg]", traj.wind_angle_deg),
-        ]
-        if traj.aero is not None:
-            single += [
-                (ent, name, traj.aero[:, j]) for j, (name, ent) in enumerate(paths.AERO.items())
-            ]
-        for i, (ent, name, values) in enumerate(single):
-            if values is None:
-                continue
-            _send_style(rec, ent, _style(name, _WHEELSET_RGB[i % len(_WHEELSET_RGB)]))
-            _send_series(rec, ent, index, np.asarray(values, dtype=np.float64)[rows])
-        worst_style = _style("worst (env)", _WORST_RGB, 2.0)
-        for ent, values in sorted(traj.scalars.items()):  # env terms: default names and colours
-            if ent.startswith("indices/") and ent.endswith("/worst"):
-                _send_style(rec, ent, worst_style)
-            _send_series(rec, ent, index, values[rows])
+        _log_indices(rec, traj, rows, index, dt_full, qp, off)
+        _log_channels(rec, traj, rows, index, s_car_full)
         rec.flush()
         rec.disconnect()
         os.replace(tmp, path)
@@ -844,41 +879,3 @@ def sweep_case_name(config: Mapping[str, Any]) -> str:
         parts.append(f"seed{int(config['seed'])}")
     return "_".join(parts) or "run"
 
-
-def record_sweep_case(
-    result: SimulationResult,
-    directory: str | os.PathLike,
-    *,
-    name: str | None = None,
-    only_unsafe: bool = False,
-    **kwargs: Any,
-) -> Path | None:
-    """Record one case of a sweep into ``directory`` (what ``railwind sweep --rrd-dir`` calls).
-
-    Parameters
-    ----------
-    result : SimulationResult
-        The case's run.
-    directory : str or PathLike
-        Output folder (created).
-    name : str, optional
-        File stem; default :func:`sweep_case_name` of ``result.config``.
-    only_unsafe : bool
-        Record only if the run is not safe (an index over its limit, wheel lift or divergence).
-    **kwargs
-        Passed to :func:`record_result` (``exaggeration``, ``display_rate_hz``, ...).
-
-    Returns
-    -------
-    pathlib.Path or None
-        The file written, or None when the case was skipped.
-
-    Notes
-    -----
-    Safe to call from sweep workers in other processes: every case writes its own file
-    atomically, and nothing is shared.
-    """
-    if only_unsafe and bool(result.summary.get("safe", False)):
-        return None
-    stem = name or sweep_case_name(result.config)
-    return record_result(result, Path(directory) / f"{stem}.rrd", **kwargs)

@@ -152,6 +152,77 @@ def paths_part(key: str) -> str:
     return rr.escape_entity_path_part(key)
 
 
+def _frame_column(frames: list[dict[str, Any]], key: str) -> np.ndarray | None:
+    """The ``key`` of every frame stacked, or None if no frame has it."""
+    # a channel some frames lack (the reset frame has no wheel forces) is NaN there
+    have = [f[key] for f in frames if key in f]
+    if not have:
+        return None
+    blank = np.full(np.shape(have[0]), math.nan)
+    return np.array([f.get(key, blank) for f in frames], dtype=np.float64)
+
+
+def _step_dt(env: Any) -> float:
+    """The env's control step [s]: its ``dt``, else 1 / ``render_fps``, else 1."""
+    dt = getattr(env.unwrapped, "dt", None)
+    if dt is None:
+        fps = env.metadata.get("render_fps") if env.metadata else None
+        dt = 1.0 / fps if fps else 1.0
+    return float(dt)
+
+
+def _index_summary(
+    t: np.ndarray, P: np.ndarray | None, Q: np.ndarray | None, params: VehicleParams
+) -> dict[str, Any]:
+    """:func:`railwind.criteria.summarize` of the episode's per-step wheel forces, if defined."""
+    if P is None or Q is None or t.size < 2:
+        return {}
+    try:
+        return criteria.summarize(
+            t, P, Q, params.static_wheel_load_N, window_start_s=float(t[0]), dt_s=float(np.median(np.diff(t)))
+        )
+    except (ParameterError, ValueError):
+        return {}
+
+
+def _episode_track(
+    env: Any,
+    params: VehicleParams,
+    s_m: np.ndarray | None,
+    kappa: np.ndarray | None,
+    cant: np.ndarray | None,
+    radius: float,
+    cant_rad: float,
+) -> Track:
+    """The drawn track of an episode over the car's arc lengths ``s_m`` [m]."""
+    # the track: the env's route or track_geometry, else per-step kappa/cant, else constant
+    track = None
+    if s_m is not None and np.isfinite(s_m).any():
+        g = params.geometry
+        reach = g.l_c_m + g.l_w_m + 25.0  # [m] past the end wheelsets, as the drawing
+        lo, hi = float(np.nanmin(s_m)) - reach, float(np.nanmax(s_m)) + reach
+        track = _route_track(env, lo, hi)
+        if track is None and kappa is not None and cant is not None:
+            ok = np.isfinite(s_m) & np.isfinite(kappa) & np.isfinite(cant)
+            su, first = np.unique(s_m[ok], return_index=True)
+            if su.size >= 2:  # held at the end values over the drawn margins
+                k_s, c_s = kappa[ok][first], cant[ok][first]
+                track = Track.sampled(
+                    np.concatenate([[min(lo, su[0] - 1.0)], su, [max(hi, su[-1] + 1.0)]]),
+                    np.concatenate([k_s[:1], k_s, k_s[-1:]]),
+                    np.concatenate([c_s[:1], c_s, c_s[-1:]]),
+                )
+    if track is None:  # a constant curve: the first per-step value, else the constants
+
+        def first(v: np.ndarray | None, default: float) -> float:
+            ok = v[np.isfinite(v)] if v is not None else np.empty(0)
+            return float(ok[0]) if ok.size else default
+
+        k0 = first(kappa, 0.0 if math.isinf(radius) else 1.0 / radius)
+        track = Track(k0, first(cant, cant_rad))
+    return track
+
+
 class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Record selected episodes of an env to ``.rrd`` files (one per episode), headless.
 
@@ -363,24 +434,14 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _trajectory(self) -> Trajectory:
         frames = self._frames
-        n = len(frames)
         step = np.array([f["step"] for f in frames], dtype=np.int64)
 
         def column(key: str) -> np.ndarray | None:
-            # a channel some frames lack (the reset frame has no wheel forces) is NaN there
-            have = [f[key] for f in frames if key in f]
-            if not have:
-                return None
-            blank = np.full(np.shape(have[0]), math.nan)
-            return np.array([f.get(key, blank) for f in frames], dtype=np.float64)
+            return _frame_column(frames, key)
 
         t = column("t_s")
         if t is None:
-            dt = getattr(self.env.unwrapped, "dt", None)
-            if dt is None:
-                fps = self.env.metadata.get("render_fps") if self.env.metadata else None
-                dt = 1.0 / fps if fps else 1.0
-            t = step * float(dt)
+            t = step * _step_dt(self.env)
         speed_kmh = column("speed_kmh")
         if speed_kmh is None and (v := column("speed_ms")) is not None:
             speed_kmh = 3.6 * v
@@ -410,20 +471,7 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "return": self._return,
             **self._ended,
         }
-        if P is not None and Q is not None and n > 1:
-            try:
-                summary.update(
-                    criteria.summarize(
-                        t,
-                        P,
-                        Q,
-                        params.static_wheel_load_N,
-                        window_start_s=float(t[0]),
-                        dt_s=float(np.median(np.diff(t))),
-                    )
-                )
-            except (ParameterError, ValueError):
-                pass
+        summary.update(_index_summary(t, P, Q, params))
         radius = c.get("radius_m", math.inf)
         radius = float(radius) if radius and radius > 0 else math.inf
         for key, ent in _WORST.items():
@@ -431,33 +479,9 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 scalars[ent] = v
                 if np.isfinite(v).any():
                     summary[f"episode_max_{key}"] = float(np.nanmax(v))
-        # the track: the env's route or track_geometry, else per-step kappa/cant, else constant
-        track = None
-        s_m = column("s_m")
         kappa, cant = column("kappa_1m"), column("cant_rad")
-        if s_m is not None and np.isfinite(s_m).any():
-            g = params.geometry
-            reach = g.l_c_m + g.l_w_m + 25.0  # [m] past the end wheelsets, as the drawing
-            lo, hi = float(np.nanmin(s_m)) - reach, float(np.nanmax(s_m)) + reach
-            track = _route_track(self.env.unwrapped, lo, hi)
-            if track is None and kappa is not None and cant is not None:
-                ok = np.isfinite(s_m) & np.isfinite(kappa) & np.isfinite(cant)
-                su, first = np.unique(s_m[ok], return_index=True)
-                if su.size >= 2:  # held at the end values over the drawn margins
-                    k_s, c_s = kappa[ok][first], cant[ok][first]
-                    track = Track.sampled(
-                        np.concatenate([[min(lo, su[0] - 1.0)], su, [max(hi, su[-1] + 1.0)]]),
-                        np.concatenate([k_s[:1], k_s, k_s[-1:]]),
-                        np.concatenate([c_s[:1], c_s, c_s[-1:]]),
-                    )
-        if track is None:  # a constant curve: the first per-step value, else the constants
-
-            def first(v: np.ndarray | None, default: float) -> float:
-                ok = v[np.isfinite(v)] if v is not None else np.empty(0)
-                return float(ok[0]) if ok.size else default
-
-            k0 = first(kappa, 0.0 if math.isinf(radius) else 1.0 / radius)
-            track = Track(k0, first(cant, float(c.get("cant_rad", 0.0))))
+        cant0 = float(c.get("cant_rad", 0.0))
+        track = _episode_track(self.env.unwrapped, params, column("s_m"), kappa, cant, radius, cant0)
         side = column("wind_to")
         wind_to = (
             np.where(np.isfinite(side), np.sign(side), 1.0)
