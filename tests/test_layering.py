@@ -1,7 +1,8 @@
 """Dependencies run one way (style.md): physics <- criteria <- analysis <- envs <- agents.
 
 Importing the physics, the simulator face, the criteria or the analyzer in a fresh interpreter
-must not load gymnasium, rerun, stable_baselines3 or torch.
+must not load rerun, stable_baselines3 or torch. gymnasium is not in the list: ``import railwind``
+imports it, when installed, to register the environments (railwind/envs/registration.py).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import sys
 
 import pytest
 
-HEAVY = ("gymnasium", "rerun", "stable_baselines3", "torch")
+HEAVY = ("rerun", "stable_baselines3", "torch")
 
 
 @pytest.mark.parametrize(

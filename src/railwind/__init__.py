@@ -11,12 +11,12 @@ environments and rerun recordings.
 
 from __future__ import annotations
 
-# Register railwind/SpeedAdvisory-v0 and railwind/AdversarialWind-v0 with Gymnasium: at once if
-# gymnasium is loaded, else right after its first import; imports no gymnasium itself.
-from railwind.envs import _hook as _envs_hook
+from railwind.envs.registration import register_if_available as _register_envs
 from railwind.errors import ParameterError, SimulationDiverged
 
-_envs_hook.install()
+# Plain registration, no import hook: a client that probes for gymnasium first (torchrl's
+# find_spec) or imports it later cannot undo it. Costs the import of gymnasium when installed.
+_register_envs()
 
 __version__ = "0.1.0"
 __all__ = ["simulate", "SimulationResult", "ParameterError", "SimulationDiverged", "__version__"]

@@ -5,9 +5,34 @@ Every error that comes from user input names the parameter, its value and what i
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable, Mapping
+from typing import Any
+
 
 class ParameterError(ValueError):
     """A parameter is outside its allowed range or of the wrong kind."""
+
+
+def unexpected_keyword_error(name: object, valid: Iterable[str], where: str) -> TypeError:
+    """The ``TypeError`` Python raises for an unknown keyword argument, plus the closest valid key.
+
+    Clients rely on the exact wording: torchrl's ``GymEnv``, for example, retries without
+    ``frameskip`` only when the constructor raises ``TypeError: ... got an unexpected keyword
+    argument 'frameskip'``.
+    """
+    valid = sorted(valid)
+    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.5)
+    hint = f"; did you mean {close[0]!r}?" if close else f"; valid keywords are {', '.join(valid)}"
+    return TypeError(f"{where}() got an unexpected keyword argument {str(name)!r}{hint}")
+
+
+def check_keywords(kwargs: Mapping[str, Any], valid: Iterable[str], where: str) -> None:
+    """Raise :func:`unexpected_keyword_error` for the first key of ``kwargs`` not in ``valid``."""
+    valid = set(valid)
+    for name in kwargs:
+        if name not in valid:
+            raise unexpected_keyword_error(name, valid, where)
 
 
 def check_range(

@@ -91,7 +91,7 @@ def test_bad_adversary_input():
         env.step([0.0])
     *_, info = env.step([3.0, -7.0])
     assert info["gust_action_clipped"] and info["gust_offset_deg"] == -90.0
-    with pytest.raises(ParameterError, match="did you mean 'gust_max_ms'"):
+    with pytest.raises(TypeError, match="did you mean 'gust_max_ms'"):
         AdversarialWindEnv(gust_max=3.0)
     with pytest.raises(ParameterError, match="did you mean 'time_limit_s'"):
         AdversarialWindEnv(speed_advisory={"time_limt_s": 3.0})

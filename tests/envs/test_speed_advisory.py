@@ -212,8 +212,10 @@ def test_bad_actions_clear_errors_or_documented_clipping():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        (dict(contol_dt_s=0.1), "did you mean 'control_dt_s'"),
-        (dict(wind_sped_ms=3.0), "did you mean 'wind_speed_ms'"),
+        # a config key is a value (ParameterError); an unknown keyword argument is a TypeError
+        # (tests/envs/test_registration.py)
+        (dict(config=dict(contol_dt_s=0.1)), "did you mean 'control_dt_s'"),
+        (dict(config=dict(wind_sped_ms=3.0)), "did you mean 'wind_speed_ms'"),
         (dict(control_dt_s=-0.1), r"control_dt_s=-0.1 is outside"),
         (dict(control_dt_s="fast"), "control_dt_s must be a number"),
         (dict(physics_dt_s=float("nan")), "physics_dt_s=nan must be finite"),

@@ -1,8 +1,7 @@
 """Gymnasium environments: ``railwind/SpeedAdvisory-v0`` and ``railwind/AdversarialWind-v0``.
 
-Importing this package does not import gymnasium (so ``import railwind`` stays light); it
-registers the environments with gymnasium when gymnasium is, or gets, imported
-(:mod:`railwind.envs._hook`). The classes load lazily::
+``import railwind`` registers the environments with gymnasium when gymnasium is installed
+(:mod:`railwind.envs.registration`). The classes load lazily::
 
     import gymnasium as gym
     import railwind.envs  # or just `import railwind`
@@ -15,7 +14,7 @@ Scenario files (route and config) live in the repository's top-level ``envs/`` d
 
 from __future__ import annotations
 
-from railwind.envs import _hook
+from railwind.envs import registration as _registration
 
 __all__ = [
     "SpeedAdvisoryEnv",
@@ -40,8 +39,7 @@ _LAZY = {
     "load_route": "railwind.envs.route",
 }
 
-register_envs = _hook.register_envs
-_hook.install()
+register_envs = _registration.register_envs
 
 
 def __getattr__(name: str):

@@ -26,7 +26,7 @@ from gymnasium import spaces
 
 from railwind.envs.config import Field, choice, number, resolve_config
 from railwind.envs.speed_advisory import SpeedAdvisoryEnv
-from railwind.errors import ParameterError
+from railwind.errors import ParameterError, check_keywords
 
 __all__ = [
     "AdversarialWindEnv",
@@ -351,6 +351,7 @@ class AdversarialWindEnv(gym.Env):
         else:
             policy_cfg = train_policy
             self._policy = None
+        check_keywords(kwargs, ENV_FIELDS, type(self).__name__)
         merged = dict(config or {})
         merged.update(kwargs)
         if policy_cfg is not None:

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from railwind.errors import ParameterError
+from railwind.errors import ParameterError, check_keywords
 
 __all__ = [
     "Field",
@@ -58,6 +58,7 @@ def resolve_config(
     overrides: Mapping[str, Any] | None = None,
     *,
     where: str = "config",
+    caller: str = "__init__",
 ) -> dict[str, Any]:
     """Merge defaults, ``config`` and ``overrides`` (later wins) and validate every value.
 
@@ -69,6 +70,8 @@ def resolve_config(
         User settings; keyword arguments of an environment arrive as ``overrides``.
     where : str
         Name used in error messages.
+    caller : str
+        The function whose keyword arguments ``overrides`` are, for the ``TypeError``.
 
     Returns
     -------
@@ -78,11 +81,15 @@ def resolve_config(
     Raises
     ------
     ParameterError
-        Unknown key (with the closest valid key) or a value outside what the key allows.
+        Unknown key of ``config`` (with the closest valid key) or a value outside what the key
+        allows.
     TypeError
-        ``config`` is not a mapping.
+        ``config`` is not a mapping, or an unknown keyword argument (a key of ``overrides``),
+        worded as Python words it: ``got an unexpected keyword argument 'name'``.
     """
     merged: dict[str, Any] = {k: f.default for k, f in fields.items()}
+    if overrides is not None:
+        check_keywords(overrides, fields, caller)
     for source in (config, overrides):
         if source is None:
             continue

@@ -371,7 +371,7 @@ class SpeedAdvisoryEnv(gym.Env):
         **kwargs: Any,
     ) -> None:
         super().__init__()
-        self.config = resolve_config(FIELDS, config, kwargs)
+        self.config = resolve_config(FIELDS, config, kwargs, caller=type(self).__name__)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ParameterError(
                 f"render_mode={render_mode!r} is not supported; choose None, 'ansi' or 'rgb_array'"
