@@ -308,9 +308,9 @@ def default_blueprint(
         return rrb.TimeSeriesView(**kw)
 
     indices = rrb.Vertical(
-        series("Q/P per wheel (limit 0.8)", paths.QP),
-        series("offload dP/Ps per wheel (limit 0.8)", paths.OFFLOAD),
-        series("overturn factor D per wheelset (limits ±0.8)", paths.OVERTURN),
+        series(f"Q/P per wheel (limit {LIMIT:g})", paths.QP),
+        series(f"offload dP/Ps per wheel (limit {LIMIT:g})", paths.OFFLOAD),
+        series(f"overturn factor D per wheelset (limits ±{LIMIT:g})", paths.OVERTURN),
     )
     tabs = [
         series("wind speed U+u [m/s]", contents=[paths.WIND_SPEED]),
@@ -379,7 +379,7 @@ def _summary_markdown(traj: Trajectory, opts: Mapping[str, Any]) -> str:
         "## Drawing",
         f"- DOF displacements and angles x{opts['exaggeration']:g}; "
         f"rail irregularities x{opts['irregularity_exaggeration']:g}.",
-        "- Wheel colour: max(Q/P, dP/Ps) / 0.8 -- green 0, yellow 0.75, red >= 1 (or lifted).",
+        f"- Wheel colour: max(Q/P, dP/Ps) / {LIMIT:g} -- green 0, yellow 0.75, red >= 1 (or lifted).",
         f"- Wind arrow: {opts['wind_arrow_m_per_ms']:g} m per m/s of U + u, pointing where the "
         "wind blows to.",
         f"- One sample in {opts['stride']} of the run ({opts['rate_hz']:.4g} Hz shown).",
