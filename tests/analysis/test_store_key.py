@@ -101,3 +101,30 @@ def test_replacing_a_builtin_set_changes_the_fingerprint():
     finally:
         criteria.LIMIT_SETS["paper"] = paper
     assert criteria.registry_fingerprint() is None
+
+
+@pytest.mark.slow
+def test_a_registered_set_reaches_the_sweep_workers(tmp_path, compiled):
+    from railwind.analysis import ResultStore, SweepGrid, make_engine, run_sweep
+
+    from ._user_limit_set import USER
+
+    grid = SweepGrid(speeds_kmh=(120.0, 200.0), angles_deg=(90.0,), irregularities=("low",),
+                     creep=("nonlinear",), eval_length_m=60.0)  # fmt: skip
+    plain = run_sweep(grid, tmp_path, workers=1, progress=False, plots=False)
+    criteria.register_limit_set(USER)
+    try:
+        with make_engine(workers=2) as eng:  # forkserver workers start with the built-in sets
+            res = run_sweep(grid, tmp_path, engine=eng, progress=False, plots=False)
+        # computed again (new keys), with the set's columns, stored under the driver's keys
+        assert res.n_computed == plain.n_cases
+        assert set(ResultStore(tmp_path).keys()) == {c.key() for c in grid.cases()} | {
+            *plain.table["case_key"]
+        }
+        t = res.table
+        assert list(t["case_key"]) == [c.key() for c in grid.cases()]
+        # the workers evaluated the set: its value is the run's maximum offload
+        assert (t["user_offload_offload_value"] == t["max_offload_factor"]).all()
+        assert t["user_offload_passed"].dtype == bool and "user_offload_critical" in t
+    finally:
+        criteria.LIMIT_SETS.pop(USER.name, None)

@@ -14,6 +14,7 @@ from railwind.analysis.case import Case, code_fingerprint, run_case
 from railwind.analysis.engine import Engine
 from railwind.analysis.progress import Progress
 from railwind.analysis.store import ResultStore
+from railwind.criteria import LimitSet, adopt_limit_sets, external_limit_sets
 from railwind.errors import ParameterError
 
 
@@ -21,8 +22,9 @@ class CaseFailed(RuntimeError):
     """A case raised an unexpected error; the finished cases stay in the store."""
 
 
-def _task(args: tuple[Case, str | None, bool]) -> dict[str, Any]:
-    case, rrd_path, unsafe_only = args
+def _task(args: tuple[Case, str | None, bool, tuple[LimitSet, ...]]) -> dict[str, Any]:
+    case, rrd_path, unsafe_only, limit_sets = args
+    adopt_limit_sets(limit_sets)  # the driver's registered sets: same columns and keys here
     try:
         return run_case(case, rrd_path=rrd_path, rrd_unsafe_only=unsafe_only)
     except ParameterError as exc:  # name the case: the worker's traceback is not shown
@@ -74,9 +76,10 @@ def execute(
     # Longest cases first (low speeds integrate more steps): the last ones to finish are then
     # short and the cores stay busy to the end. Ties keep the table order.
     order = sorted(todo, key=lambda k: -todo[k].estimated_steps)
+    extra = external_limit_sets()
     items = [
         (todo[k], None if rrd_dir is None else str(Path(rrd_dir) / f"{todo[k].label()}.rrd"),
-         rrd_unsafe_only)
+         rrd_unsafe_only, extra)
         for k in order
     ]  # fmt: skip
     unstored: dict[str, dict[str, Any]] = {}
@@ -88,6 +91,11 @@ def execute(
                         f"a worker ({record['meta'].get('host')}) runs different railwind code "
                         f"(fingerprint {record['meta'].get('code')}, here {code_fingerprint()}): "
                         "install the same version on every Dask worker"
+                    )
+                if record["key"] not in todo:  # e.g. a worker with other limit sets
+                    raise CaseFailed(
+                        f"a worker computed case key {record['key']}, not one of the keys asked "
+                        "for: its limit sets differ from this process's"
                     )
                 if record.get("store", True):
                     store.put(record)

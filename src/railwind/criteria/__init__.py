@@ -76,8 +76,10 @@ from railwind.criteria.limits import (
     LIMIT_SETS,
     Criterion,
     LimitSet,
+    adopt_limit_sets,
     aggregate,
     evaluate_limits,
+    external_limit_sets,
     register_limit_set,
     registry_fingerprint,
 )
@@ -126,6 +128,8 @@ __all__ = [
     "summarize",
     "aggregate",
     "evaluate_limits",
+    "external_limit_sets",
+    "adopt_limit_sets",
     "register_limit_set",
     "registry_fingerprint",
 ]

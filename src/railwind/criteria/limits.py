@@ -34,6 +34,8 @@ __all__ = [
     "aggregate",
     "evaluate_limits",
     "registry_fingerprint",
+    "external_limit_sets",
+    "adopt_limit_sets",
 ]
 
 #: Limit of the paper's three indices Q/P, dP/P_s and |D| (paper eq. 32a-c), also the Japanese
@@ -203,6 +205,36 @@ def registry_fingerprint() -> str | None:
         for name, ls in LIMIT_SETS.items()
     ]
     return hashlib.sha256(json.dumps(defs, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def external_limit_sets() -> tuple[LimitSet, ...]:
+    """The registered sets that are not the package's own, in registry order (what a sweep sends
+    its worker processes, which start with the built-in sets only)."""
+    return tuple(ls for name, ls in LIMIT_SETS.items() if _BUILTIN.get(name) is not ls)
+
+
+def adopt_limit_sets(sets: tuple[LimitSet, ...]) -> None:
+    """Register ``sets`` in this process unless registered already (idempotent).
+
+    A sweep worker calls it with the driving process's :func:`external_limit_sets`, so that its
+    rows have the same columns and its case keys the same :func:`registry_fingerprint`. A set
+    arrives pickled: its ``evaluate`` by reference, so its module must be importable in the
+    worker (a function defined in a script's ``__main__`` is not).
+
+    Raises
+    ------
+    ParameterError
+        A set of the same name but another definition is registered here already.
+    """
+    for ls in sets:
+        have = LIMIT_SETS.get(ls.name)
+        if have is None:
+            register_limit_set(ls)
+        elif have != ls:
+            raise ParameterError(
+                f"limit set {ls.name!r} is registered differently in this process than in the "
+                "driving process"
+            )
 
 
 def aggregate(crit: dict[str, dict[str, Any]]) -> dict[str, Any]:
