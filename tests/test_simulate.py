@@ -98,7 +98,7 @@ def test_divergence_is_reported():
         (dict(wind_angle_deg=200.0), r"wind_angle_deg=200\.0 .*\[0, 180\]"),
         (dict(wind_speed_ms=-1.0), r"wind_speed_ms=-1\.0"),
         (dict(irregularities="medium"), r"irregularities='medium' .*'none', 'low', 'high'"),
-        (dict(creep="magic"), r"switches\.creep='magic'"),
+        (dict(creep="magic"), r"creep='magic' is not allowed.*'nonlinear', 'linear', 'paper'"),
         (dict(preset_name="tgv"), r"preset='tgv' .*'appendix2', 'loaded'"),
         (dict(switches="fancy"), r"switches='fancy' .*'physical', 'paper'"),
         (dict(dt_s=0.05), r"dt_s=0\.05 is outside"),

@@ -5,6 +5,14 @@ Every error that comes from user input names the parameter, its value and what i
 
 from __future__ import annotations
 
+import difflib
+import functools
+import inspect
+from collections.abc import Callable, Iterable
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
 
 class ParameterError(ValueError):
     """A parameter is outside its allowed range or of the wrong kind."""
@@ -49,6 +57,39 @@ def check_choice(name: str, value: object, allowed: tuple | list) -> object:
         choices = ", ".join(repr(a) for a in allowed)
         raise ParameterError(f"{name}={value!r} is not allowed; choose one of {choices}")
     return value
+
+
+def unexpected_keyword(func: str, key: object, valid: Iterable[str]) -> TypeError:
+    """Python's ``TypeError`` for an unknown keyword argument, with the closest valid key.
+
+    ``func() got an unexpected keyword argument 'name'; did you mean 'other'?`` - the wording
+    of Python's own error, which clients such as torchrl's ``GymEnv`` match on.
+    """
+    valid = sorted(valid)
+    close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.5)
+    hint = f"; did you mean {close[0]!r}?" if close else f"; valid keywords: {', '.join(valid)}"
+    return TypeError(f"{func}() got an unexpected keyword argument {str(key)!r}{hint}")
+
+
+def strict_keywords(fn: F) -> F:
+    """Make an unknown keyword argument of ``fn`` a ``TypeError`` that names the closest valid one.
+
+    Python raises the ``TypeError`` itself but suggests nothing (before 3.12); the wrapper checks
+    the keywords against ``fn``'s signature first and leaves everything else to the call.
+    """
+    sig = inspect.signature(fn)
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values()):
+        raise TypeError(f"strict_keywords: {fn.__qualname__} takes **kwargs; check them itself")
+    names = [n for n, p in sig.parameters.items() if p.kind is not inspect.Parameter.POSITIONAL_ONLY]
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        for k in kwargs:
+            if k not in sig.parameters:
+                raise unexpected_keyword(fn.__name__, k, names)
+        return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 class SimulationDiverged(RuntimeError):

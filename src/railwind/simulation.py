@@ -2,7 +2,8 @@
 
 The run follows spec §6.2, §7.1 and §14.11: the vehicle starts in its quasi-static curving
 equilibrium with the car CG at s = 0; the irregularities ramp in over 10-50 m of track; once the
-rear wheelset is on fully developed track, mean wind and turbulence ramp in with a 1.5 s cosine;
+rear wheelset is on fully developed track, mean wind and turbulence ramp in with a cosine of
+``wind_ramp_s`` (1.5 s by default);
 the statistics window then covers ``eval_length_m`` of track (1000 m by default) with the same
 irregularity realisation at every speed.
 """
@@ -19,26 +20,21 @@ import numpy as np
 
 from railwind import criteria
 from railwind.errors import ParameterError, SimulationDiverged, check_choice, check_range
+from railwind.options import IRREGULARITY_LEVELS as IRREGULARITY_LEVELS  # re-exported
+from railwind.options import RunOptions, with_option_keywords
+from railwind.options import build as build_options
 from railwind.physics import dofs
 from railwind.physics.aero import load_aero_table
 from railwind.physics.equations import W_FLANGE, W_N, W_P, W_Q
 from railwind.physics.integrator import EV_FIRST_LIFT_T
 from railwind.physics.irregularities import IrregularityProfile, generate_irregularities
-from railwind.physics.params import (
-    PRESETS,
-    SWITCH_PRESETS,
-    ModelSwitches,
-    VehicleParams,
-    preset,
-    switch_preset,
-)
-from railwind.physics.simulator import V_MIN_MS, Chunk, Simulator, WindInput
+from railwind.physics.params import ModelSwitches, VehicleParams, preset, switch_preset
+from railwind.physics.simulator import Chunk, Simulator, WindInput
 from railwind.physics.wind import cosine_ramp, generate_turbulence
 
-IRREGULARITY_LEVELS = ("none", "low", "high")
 RAMP_START_M = 10.0  # [m] irregularity taper starts here (front wheelset starts at 5.4 m)
 RAMP_LENGTH_M = 40.0  # [m] taper length (spec §6.2: >= 40 m)
-WIND_RAMP_S = 1.5  # [s] cosine ramp of mean wind and turbulence (spec §14.13)
+WIND_RAMP_S = 1.5  # [s] default cosine ramp of mean wind and turbulence (spec §14.13)
 WIND_DT_S = 0.05  # [s] turbulence sample step (resolves the 10 Hz upper band edge)
 TRACK_MARGIN_M = 100.0
 _V_REF_MAX_MS = 100.0  # the track is generated long enough for any speed up to 360 km/h, so a
@@ -143,89 +139,60 @@ class SimulationResult:
 
 
 def schedule(
-    speed_kmh: float, params: VehicleParams | None = None, *, preset_name: str = "appendix2"
+    speed_kmh: float,
+    params: VehicleParams | None = None,
+    *,
+    preset_name: str = "appendix2",
+    wind_ramp_s: float = WIND_RAMP_S,
 ) -> tuple[float, float]:
     """(start of the wind ramp, start of the statistics window) [s] of a run at ``speed_kmh``.
 
     The wind ramps in once the rear wheelset has left the irregularity taper (s = 50 m), and the
-    statistics window opens when the 1.5 s ramp is over (spec §6.2, §14.11, §14.13). Useful for
-    callers that pass their own ``wind_series`` and ``duration_s`` to :func:`simulate`.
+    statistics window opens when the ``wind_ramp_s`` ramp is over (spec §6.2, §14.11, §14.13).
+    Useful for callers that pass their own ``wind_series`` and ``duration_s`` to :func:`simulate`.
     """
     params = params or preset(preset_name)
     l_front = params.geometry.l_c_m + params.geometry.l_w_m
     t_irr = (RAMP_START_M + RAMP_LENGTH_M + l_front) / (speed_kmh / 3.6)
-    return t_irr, t_irr + WIND_RAMP_S
+    return t_irr, t_irr + wind_ramp_s
 
 
 def simulate(
-    speed_kmh: float = 120.0,
+    speed_kmh: float | None = None,
     *,
-    radius_m: float = 6250.0,
-    cant_rad: float = 0.0873,
-    wind_speed_ms: float = 17.2,
-    wind_angle_deg: float = 90.0,
-    turbulence: bool = True,
-    wind_mode: str | None = None,
-    wind_to: int | None = None,
-    irregularities: str = "low",
-    creep: str | None = None,
-    duration_s: float | None = None,
-    dt_s: float | None = None,
-    seed: int = 0,
-    preset_name: str = "appendix2",
-    switches: str | ModelSwitches = "physical",
+    options: RunOptions | None = None,
     params: VehicleParams | None = None,
-    aero_table: str = "sin2",
-    eval_length_m: float = 1000.0,
-    kick_mm: float = 0.0,
+    wind_series: Callable[[np.ndarray, float, float], np.ndarray] | None = None,
+    window_delay_s: float = 0.0,
     record_every: int = 1,
     on_divergence: str = "raise",
     check_dt: bool = True,
     record_state: bool = True,
-    wind_series: Callable[[np.ndarray, float, float], np.ndarray] | None = None,
-    window_delay_s: float = 0.0,
+    preset_name: str | None = None,
+    **run_options: Any,
 ) -> SimulationResult:
     """Simulate the wagon at constant speed on a canted curve under irregularities and wind.
 
     Parameters
     ----------
-    speed_kmh : float
-        Vehicle speed [km/h], at least 3.6 km/h (V_min = 1 m/s, spec §14.13).
-    radius_m : float
-        Curve radius [m]; ``math.inf`` for tangent track.
-    cant_rad : float
-        Cant (superelevation) angle phi_se [rad], in [-0.2, 0.2].
-    wind_speed_ms : float
-        Mean wind speed U [m/s]; 0 = no wind.
-    wind_angle_deg : float
-        Angle of attack theta_w [deg] in [0, 180] between the direction of travel and the
-        direction the wind blows to (90 = pure cross-wind).
-    turbulence : bool
-        Add Simiu-Scanlan turbulence u, w (spec §7.1).
-    wind_mode : {"relative", "paper"}, optional
-        Overrides the switch set's aerodynamic force form (spec §7.2).
-    wind_to : {1, -1}, optional
-        Overrides the wind direction: +1 towards the outer rail (spec §14.7).
-    irregularities : {"none", "low", "high"}
-        ORE B176 irregularity level (spec §6).
-    creep : {"nonlinear", "linear", "paper"}, optional
-        Overrides the switch set's creep law (spec §5.5).
-    duration_s : float, optional
-        Simulated time [s]; default: ramps plus ``eval_length_m`` of track.
-    dt_s : float, optional
-        RK4 step [s]; default from the contact model (5e-4 s physical, 1e-4 s paper).
-    seed : int
-        Seed of irregularities and turbulence (``numpy.random.SeedSequence(seed).spawn(2)``).
-    preset_name : {"appendix2", "loaded"}
-        Parameter preset; ignored when ``params`` is given.
-    switches : {"physical", "paper"} or ModelSwitches
-        Model switch set (spec §0, §14.9).
-    aero_table : str
-        Coefficient table name (``sin2``, ``bluff_box``, ``low_yaw``) or a CSV path.
-    eval_length_m : float
-        Track length [m] of the statistics window.
-    kick_mm : float
-        Initial lateral displacement of all wheelsets [mm] (spec §14.12), with kinematic roll.
+    speed_kmh : float, optional
+        Vehicle speed [km/h]; default ``options.speed_kmh`` (120 km/h).
+    options : RunOptions, optional
+        The run options; keyword arguments named like its fields override them.
+    **run_options
+        Any :class:`~railwind.options.RunOptions` field (listed below with units and ranges).
+        An unknown name raises ``TypeError`` naming the closest valid one; a bad value
+        :class:`~railwind.errors.ParameterError`.
+    params : VehicleParams, optional
+        Vehicle parameters; replace the ``preset``.
+    wind_series : callable, optional
+        ``wind_series(t_s, t_ramp_s, t_window_s) -> U(t)`` [m/s]: the horizontal wind at the
+        sample times ``t_s`` (step :data:`WIND_DT_S`) before the ``wind_ramp_s`` ramp that
+        starts at ``t_ramp_s``, replacing mean wind plus turbulence (vertical turbulence zero);
+        used for deterministic gusts and slow ramps (:mod:`railwind.analysis`). See
+        :func:`schedule`.
+    window_delay_s : float
+        Open the statistics window this much later [s] (after a longer ramp in ``wind_series``).
     record_every : int
         Keep every n-th step in the time histories.
     on_divergence : {"raise", "report"}
@@ -236,98 +203,116 @@ def simulate(
     record_state : bool
         Keep the 62 states at every recorded step; with False ``x`` holds only the final state
         (about 10 % faster; the wheel forces and loads are always kept).
-    wind_series : callable, optional
-        ``wind_series(t_s, t_ramp_s, t_window_s) -> U(t)`` [m/s]: the horizontal wind at the
-        sample times ``t_s`` (step :data:`WIND_DT_S`) before the 1.5 s ramp that starts at
-        ``t_ramp_s``, replacing mean wind plus turbulence (vertical turbulence zero); used for
-        deterministic gusts and slow ramps (:mod:`railwind.analysis`). See :func:`schedule`.
-    window_delay_s : float
-        Open the statistics window this much later [s] (after a longer ramp in ``wind_series``).
+    preset_name : str, optional
+        Former name of the ``preset`` option (still accepted).
 
     Returns
     -------
     SimulationResult
+        Its summary holds, beside each maximum over the statistics window, the settled value
+        (``settled_*``: the mean over the last :data:`SETTLE_S` of the window, worst wheel).
     """
-    speed_kmh = check_range("speed_kmh", speed_kmh, V_MIN_MS * 3.6, 1000.0, low_inclusive=True,
-                            unit="km/h")  # fmt: skip
-    speed_ms = speed_kmh / 3.6
-    # not check_range: inf (tangent track) is allowed here
-    if not isinstance(radius_m, (int, float)) or math.isnan(radius_m) or radius_m < 100.0:
-        raise ParameterError(f"radius_m={radius_m!r} is outside the allowed range [100, inf] m")
-    kappa = 0.0 if math.isinf(radius_m) else 1.0 / radius_m
-    cant_rad = check_range("cant_rad", cant_rad, -0.2, 0.2, low_inclusive=True, unit="rad")
-    wind_speed_ms = check_range("wind_speed_ms", wind_speed_ms, 0.0, 60.0, low_inclusive=True,
-                                unit="m/s")  # fmt: skip
-    wind_angle_deg = check_range("wind_angle_deg", wind_angle_deg, 0.0, 180.0, low_inclusive=True,
-                                 unit="deg")  # fmt: skip
-    check_choice("irregularities", irregularities, IRREGULARITY_LEVELS)
+    if speed_kmh is not None:
+        run_options["speed_kmh"] = speed_kmh
+    if preset_name is not None:
+        run_options["preset"] = preset_name
+    controls = ("options", "params", "wind_series", "window_delay_s", "record_every")
+    controls += ("on_divergence", "check_dt", "record_state", "preset_name")
+    opts = build_options(options, run_options, where="simulate", also_valid=controls)
     check_choice("on_divergence", on_divergence, ("raise", "report"))
-    eval_length_m = check_range("eval_length_m", eval_length_m, 0.0, 1e5, unit="m")
-    kick_mm = check_range("kick_mm", kick_mm, -9.0, 9.0, low_inclusive=True, unit="mm")
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise ParameterError(f"seed={seed!r} must be a non-negative integer")
     if not isinstance(record_every, (int, np.integer)) or record_every < 1:
         raise ParameterError(f"record_every={record_every!r} must be an integer >= 1")
-
-    if params is None:
-        check_choice("preset", preset_name, PRESETS)
-        params = preset(preset_name)
-    if isinstance(switches, str):
-        check_choice("switches", switches, SWITCH_PRESETS)
-        sw = switch_preset(switches)
-    else:
-        sw = switches
-    overrides: dict[str, Any] = {}
-    if creep is not None:
-        overrides["creep"] = creep
-    if wind_mode is not None:
-        overrides["wind_mode"] = wind_mode
-    if wind_to is not None:
-        overrides["wind_to"] = wind_to
-    if overrides:
-        sw = ModelSwitches(**{**sw.__dict__, **overrides})
-    dt = sw.default_dt_s if dt_s is None else check_range("dt_s", dt_s, 0.0, 0.01, unit="s")
-
-    geo = params.geometry
-    l_front = geo.l_c_m + geo.l_w_m
-    window_delay_s = check_range("window_delay_s", window_delay_s, 0.0, 3600.0,
-                                 low_inclusive=True, unit="s")  # fmt: skip
-    t_wind, t_window = schedule(speed_kmh, params)
+    window_delay_s = check_range(
+        "window_delay_s", window_delay_s, 0.0, 3600.0, low_inclusive=True, unit="s"
+    )
+    params = params if params is not None else preset(opts.preset)
+    sw = _switches(opts)
+    dt = sw.default_dt_s if opts.dt_s is None else opts.dt_s
+    speed_ms = opts.speed_kmh / 3.6
+    kappa = 0.0 if math.isinf(opts.radius_m) else 1.0 / opts.radius_m
+    t_wind, t_window = schedule(opts.speed_kmh, params, wind_ramp_s=opts.wind_ramp_s)
     t_window += window_delay_s
-    if duration_s is None:
-        duration = t_window + eval_length_m / speed_ms
-    else:
-        duration = check_range("duration_s", duration_s, 0.0, 3600.0, unit="s")
+    duration = opts.duration_s
+    if duration is None:
+        duration = t_window + opts.eval_length_m / speed_ms
     n_steps = int(round(duration / dt))
     if n_steps < 1:
-        raise ParameterError(f"duration_s={duration_s!r} is shorter than one step dt_s={dt}")
+        raise ParameterError(f"duration_s={opts.duration_s!r} is shorter than one step dt_s={dt}")
 
-    seq = np.random.SeedSequence(seed)
+    seq = np.random.SeedSequence(opts.seed)
     rng_irr, rng_wind = (np.random.default_rng(s) for s in seq.spawn(2))
+    sim = _start(opts, params, sw, dt, duration, rng_irr, speed_ms, kappa, check_dt)
+    sim.wind, turbulence = _wind_input(opts, duration, t_wind, t_window, rng_wind, wind_series)
+    chunk = sim.advance(
+        n_steps, speed_ms, kappa, opts.cant_rad, record_every=record_every, record_state=record_state
+    )
+    # the settings as run: switch-set defaults resolved, the actual duration and step
+    config = opts.to_dict()
+    config.update(turbulence=turbulence, wind_mode=sw.wind_mode, wind_to=sw.wind_to, creep=sw.creep)
+    config.update(contact=sw.contact, duration_s=n_steps * dt, dt_s=dt, preset=params.name)
+    config.update(switches=sw.name, wind_series=wind_series is not None, window_delay_s=window_delay_s)
+    return _make_result(sim, chunk, config, t_window, n_steps, on_divergence)
+
+
+with_option_keywords(simulate)
+
+
+def _switches(opts: RunOptions) -> ModelSwitches:
+    """The switch set with the run's overrides of creep law, wind form and wind direction."""
+    sw = switch_preset(opts.switches)
+    names = ("creep", "wind_mode", "wind_to")
+    overrides = {k: getattr(opts, k) for k in names if getattr(opts, k) is not None}
+    return ModelSwitches(**{**sw.__dict__, **overrides}) if overrides else sw
+
+
+def _start(
+    opts: RunOptions,
+    params: VehicleParams,
+    sw: ModelSwitches,
+    dt: float,
+    duration: float,
+    rng_irr: np.random.Generator,
+    speed_ms: float,
+    kappa: float,
+    check_dt: bool,
+) -> Simulator:
+    """The simulator on its track, in the initial state (equilibrium, optional kick)."""
+    l_front = params.geometry.l_c_m + params.geometry.l_w_m
+    # The track is as long as for a 1.5 s ramp at the reference speed whatever the ramp, so a
+    # seed gives the same rails at every speed and ramp unless the run itself is longer.
     track_len = max(
-        RAMP_START_M + RAMP_LENGTH_M + l_front + WIND_RAMP_S * _V_REF_MAX_MS + eval_length_m,
+        RAMP_START_M + RAMP_LENGTH_M + l_front + WIND_RAMP_S * _V_REF_MAX_MS + opts.eval_length_m,
         speed_ms * duration + l_front,
     ) + TRACK_MARGIN_M
     profile = generate_irregularities(
-        irregularities, rng_irr, track_len, ramp_start_m=RAMP_START_M,
+        opts.irregularities, rng_irr, track_len, ramp_start_m=RAMP_START_M,
         ramp_length_m=RAMP_LENGTH_M, channels=sw.irregularity_channels,
     )  # fmt: skip
-    sim = Simulator(params, sw, dt, profile, load_aero_table(aero_table))
-
-    # initial state
+    sim = Simulator(params, sw, dt, profile, load_aero_table(opts.aero_table))
     if sw.initial_state == "equilibrium":
-        sim.x = sim.equilibrium(speed_ms, kappa, cant_rad)
-    if kick_mm:
+        sim.x = sim.equilibrium(speed_ms, kappa, opts.cant_rad)
+    if opts.kick_mm:
         lam, a = params.wheelset.conicity, params.wheelset.a_m
         for w in dofs.WHEELSETS:
-            sim.x[dofs.index(f"{w}.y")] += kick_mm * 1e-3
-            sim.x[dofs.index(f"{w}.phi")] += lam * kick_mm * 1e-3 / a
+            sim.x[dofs.index(f"{w}.y")] += opts.kick_mm * 1e-3
+            sim.x[dofs.index(f"{w}.phi")] += lam * opts.kick_mm * 1e-3 / a
     if check_dt:
-        sim.check_time_step(speed_ms, kappa, cant_rad)
+        sim.check_time_step(speed_ms, kappa, opts.cant_rad)
+    return sim
 
-    # wind input over the whole run
+
+def _wind_input(
+    opts: RunOptions,
+    duration: float,
+    t_wind: float,
+    t_window: float,
+    rng_wind: np.random.Generator,
+    wind_series: Callable | None,
+) -> tuple[WindInput, bool]:
+    """The wind over the whole run and whether it carries turbulence."""
     nw = int(math.ceil(duration / WIND_DT_S)) + 2
     tw = np.arange(nw) * WIND_DT_S
+    ramp = cosine_ramp(tw, t_wind, opts.wind_ramp_s)
     if wind_series is not None:
         along = np.asarray(wind_series(tw, t_wind, t_window), dtype=np.float64)
         if along.shape != tw.shape or not np.all(np.isfinite(along)):
@@ -335,31 +320,63 @@ def simulate(
                 f"wind_series must return {tw.size} finite wind speeds for the sample times, "
                 f"got shape {along.shape}"
             )
-        ramp = cosine_ramp(tw, t_wind, WIND_RAMP_S)
-        sim.wind = WindInput(0.0, WIND_DT_S, ramp * along, np.zeros(nw), wind_angle_deg)
-        turbulence = False
-    elif wind_speed_ms > 0:
-        if turbulence:
-            u, w = generate_turbulence(wind_speed_ms, tw[-1], WIND_DT_S, rng_wind)
-            u, w = u[:nw], w[:nw]
-        else:
-            u, w = np.zeros(nw), np.zeros(nw)
-        ramp = cosine_ramp(tw, t_wind, WIND_RAMP_S)
-        sim.wind = WindInput(0.0, WIND_DT_S, ramp * (wind_speed_ms + u), ramp * w, wind_angle_deg)
+        return WindInput(0.0, WIND_DT_S, ramp * along, np.zeros(nw), opts.wind_angle_deg), False
+    U = opts.wind_speed_ms
+    if U == 0:
+        return WindInput.calm(), opts.turbulence
+    if opts.turbulence:
+        u, w = generate_turbulence(U, tw[-1], WIND_DT_S, rng_wind)
+        u, w = u[:nw], w[:nw]
     else:
-        sim.wind = WindInput.calm()
+        u, w = np.zeros(nw), np.zeros(nw)
+    return WindInput(0.0, WIND_DT_S, ramp * (U + u), ramp * w, opts.wind_angle_deg), opts.turbulence
 
-    chunk = sim.advance(n_steps, speed_ms, kappa, cant_rad, record_every=record_every,
-                        record_state=record_state)  # fmt: skip
-    config = dict(
-        speed_kmh=speed_kmh, radius_m=radius_m, cant_rad=cant_rad, wind_speed_ms=wind_speed_ms,
-        wind_angle_deg=wind_angle_deg, turbulence=bool(turbulence), wind_mode=sw.wind_mode,
-        wind_to=sw.wind_to, irregularities=irregularities, creep=sw.creep, contact=sw.contact,
-        duration_s=n_steps * dt, dt_s=dt, seed=int(seed), preset=params.name, switches=sw.name,
-        aero_table=aero_table, eval_length_m=eval_length_m, kick_mm=kick_mm,
-        wind_series=wind_series is not None, window_delay_s=window_delay_s,
-    )  # fmt: skip
-    return _make_result(sim, chunk, config, t_window, n_steps, on_divergence)
+
+#: Length of the end of the statistics window whose mean is the settled value [s].
+SETTLE_S = 2.0
+
+
+def settled_values(
+    t_s: np.ndarray, P_N: np.ndarray, Q_N: np.ndarray, P_s_N: float, window_s: tuple[float, float]
+) -> dict[str, Any]:
+    """The settled value of each headline index over the end of the statistics window.
+
+    Per wheel (per wheelset for the overturn factor D) the mean over the last :data:`SETTLE_S`
+    of the window, then the worst wheel: ``settled_<index>`` and ``settled_<index>_wheel``, and
+    ``settle_window_s``. Under steady wind this is the quasi-static response; the maxima also
+    hold the ringing after the wind ramp, which the settled value leaves out.
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times [s].
+    P_N, Q_N : ndarray (n, 8)
+        Wheel loads and lateral forces [N].
+    P_s_N : float
+        Static wheel load [N].
+    window_s : (float, float)
+        Statistics window [s].
+    """
+    t_end = float(window_s[1])
+    t0 = max(float(window_s[0]), t_end - SETTLE_S)
+    sel = (t_s >= t0) & (t_s <= t_end)
+    out: dict[str, Any] = {"settle_window_s": [t0, t_end]}
+    series = (
+        ("derailment_quotient", criteria.derailment_quotient(P_N, Q_N, P_s_N), dofs.WHEEL_NAMES),
+        ("offload_factor", criteria.offload_factor(P_N, P_s_N), dofs.WHEEL_NAMES),
+        ("overturn_factor", np.abs(criteria.overturn_factor(P_N, level="wheelset")), dofs.WHEELSETS),
+    )
+    for name, y, names in series:
+        y = y[sel]
+        ok = np.isfinite(y).any(axis=0)  # a wheel lifted throughout has no mean
+        value, wheel = None, None
+        if ok.any():
+            mean = np.full(y.shape[1], -np.inf)
+            mean[ok] = np.nanmean(y[:, ok], axis=0)
+            k = int(np.argmax(mean))
+            value, wheel = float(mean[k]), names[k]
+        out[f"settled_{name}"], out[f"settled_{name}_wheel"] = value, wheel
+    return out
 
 
 def _make_result(
@@ -378,13 +395,14 @@ def _make_result(
     enough = t.size and t[-1] - t_window >= criteria.JNR_WINDOW_S + 2 * dt_rec
     t_start = t_window if enough else 0.0
     if outcome == "diverged":
-        summary = {k: None for k in ("max_derailment_quotient", "max_offload_factor",
-                                     "max_overturn_factor")}  # fmt: skip
+        names = ("derailment_quotient", "offload_factor", "overturn_factor")
+        summary = {f"{kind}_{k}": None for k in names for kind in ("max", "settled")}
         summary.update(safe=False, window_s=[t_start, float(t[-1]) if t.size else 0.0])
     else:
         summary = criteria.summarize(
             t, P, Q, Ps, window_start_s=t_start, dt_s=dt_rec, flange_N=chunk.wheel[:, W_FLANGE, :]
         )
+        summary.update(settled_values(t, P, Q, Ps, summary["window_s"]))
     lifted = bool(np.isfinite(sim.events[EV_FIRST_LIFT_T]))
     if outcome == "completed" and lifted:
         outcome = "wheel_lift"

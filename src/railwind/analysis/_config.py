@@ -11,29 +11,14 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, make_dataclass
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
-from railwind.errors import ParameterError, check_choice, check_range
-
-# Ranges mirror railwind.simulate's own checks, so a grid that validates here cannot fail on a
-# parameter range once the cases run (only the speed-dependent time-step check remains).
-SPEED_RANGE_KMH = (3.6, 1000.0)  # V_min = 1 m/s (spec §14.13)
-ANGLE_RANGE_DEG = (0.0, 180.0)
-WIND_RANGE_MS = (0.0, 60.0)
-CANT_RANGE_RAD = (-0.2, 0.2)
-KICK_RANGE_MM = (-9.0, 9.0)
-RADIUS_MIN_M = 100.0
-DT_MAX_S = 0.01
-DURATION_MAX_S = 3600.0
-EVAL_LENGTH_MAX_M = 1e5
+from railwind.errors import ParameterError, check_choice
+from railwind.options import RunOptions, check_option, passthrough_fields, spec
 
 T = TypeVar("T", bound="Config")
-
-
-def _is_number(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def as_tuple(name: str, value: object) -> tuple:
@@ -47,15 +32,12 @@ def as_tuple(name: str, value: object) -> tuple:
     return out
 
 
-def float_tuple(name: str, value: object, low: float, high: float, unit: str) -> tuple[float, ...]:
-    """Validated floats in ``[low, high]``; the message names the element, e.g. ``speeds_kmh[1]``."""
-    vals = as_tuple(name, value)
-    out = []
-    for i, v in enumerate(vals):
-        if not _is_number(v):
-            raise ParameterError(f"{name}[{i}]={v!r} must be a number in [{low:g}, {high:g}] {unit}")
-        out.append(check_range(f"{name}[{i}]", v, low, high, low_inclusive=True, unit=unit))
-    return _dedupe(out)
+def option_tuple(name: str, value: object, option: str) -> tuple:
+    """An axis of a study: values of the run option ``option``, each validated by
+    :func:`railwind.options.check_option` (the message names the element, ``speeds_kmh[1]``);
+    repeats dropped, order kept."""
+    return _dedupe([check_option(option, v, label=f"{name}[{i}]")
+                    for i, v in enumerate(as_tuple(name, value))])  # fmt: skip
 
 
 def choice_tuple(name: str, value: object, allowed: tuple) -> tuple:
@@ -63,16 +45,6 @@ def choice_tuple(name: str, value: object, allowed: tuple) -> tuple:
     for i, v in enumerate(vals):
         check_choice(f"{name}[{i}]", v, allowed)
     return _dedupe(vals)
-
-
-def seed_tuple(name: str, value: object) -> tuple[int, ...]:
-    vals = as_tuple(name, value)
-    out = []
-    for i, v in enumerate(vals):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ParameterError(f"{name}[{i}]={v!r} must be a non-negative integer")
-        out.append(int(v))
-    return _dedupe(out)
 
 
 def _dedupe(vals) -> tuple:
@@ -83,12 +55,6 @@ def _dedupe(vals) -> tuple:
         if v not in seen:
             seen.append(v)
     return tuple(seen)
-
-
-def optional_range(name: str, value: object, low: float, high: float, unit: str) -> float | None:
-    if value is None:
-        return None
-    return check_range(name, value, low, high, unit=unit)
 
 
 def parse_number_list(name: str, text: str, *, integer: bool = False) -> list:
@@ -195,88 +161,40 @@ class Config:
         }  # fmt: skip
 
 
-@dataclass(frozen=True)
-class SimOptions(Config):
-    """Options passed through to every :func:`railwind.simulate` call of a study.
+def _validate_sim_options(self: Config) -> None:
+    """Check and normalise the pass-through fields (the checks of :mod:`railwind.options`)."""
+    for name in passthrough_fields():
+        object.__setattr__(self, name, check_option(name, getattr(self, name)))
 
-    Attributes
-    ----------
-    radius_m : float
-        Curve radius [m], >= 100; ``inf`` for tangent track.
-    cant_rad : float
-        Cant angle [rad] in [-0.2, 0.2].
-    turbulence : bool
-        Simiu-Scanlan turbulence on the mean wind (spec §7.1).
-    wind_mode : {"relative", "paper"} or None
-        Aerodynamic force form; None = from ``switches``.
-    duration_s : float or None
-        Simulated time [s]; None = ramps + ``eval_length_m`` of track.
-    dt_s : float or None
-        RK4 step [s]; None = the contact model's default.
-    preset : {"appendix2", "loaded"}
-        Vehicle parameter preset.
-    switches : {"physical", "paper"}
-        Model switch set.
-    aero_table : str
-        ``sin2``, ``bluff_box``, ``low_yaw`` or a CSV path.
-    eval_length_m : float
-        Track length [m] of the statistics window.
-    kick_mm : float
-        Initial lateral wheelset offset [mm] (spec §14.12).
-    """
 
-    radius_m: float = 6250.0
-    cant_rad: float = 0.0873
-    turbulence: bool = True
-    wind_mode: str | None = None
-    duration_s: float | None = None
-    dt_s: float | None = None
-    preset: str = "appendix2"
-    switches: str = "physical"
-    aero_table: str = "sin2"
-    eval_length_m: float = 1000.0
-    kick_mm: float = 0.0
+def _sim_options(self: Config) -> dict[str, Any]:
+    """The pass-through fields as a dict (the :class:`~railwind.analysis.Case` fields)."""
+    return {name: getattr(self, name) for name in passthrough_fields()}
 
-    def __post_init__(self) -> None:
-        self._validate_sim_options()
 
-    def _set(self, name: str, value: Any) -> None:
-        object.__setattr__(self, name, value)  # normalise types of a frozen record
+def _set(self: Config, name: str, value: Any) -> None:
+    object.__setattr__(self, name, value)  # normalise types of a frozen record
 
-    def _validate_sim_options(self) -> None:
-        from railwind.physics.aero import TABLE_NAMES
-        from railwind.physics.params import PRESETS, SWITCH_PRESETS, WIND_MODES
 
-        r = self.radius_m
-        if not _is_number(r) or math.isnan(r) or r < RADIUS_MIN_M:
-            raise ParameterError(
-                f"radius_m={r!r} is outside the allowed range [{RADIUS_MIN_M:g}, inf] m"
-            )
-        self._set("radius_m", float(r))
-        self._set("cant_rad", check_range("cant_rad", self.cant_rad, *CANT_RANGE_RAD,
-                                          low_inclusive=True, unit="rad"))  # fmt: skip
-        if not isinstance(self.turbulence, bool):
-            raise ParameterError(f"turbulence={self.turbulence!r} must be true or false")
-        if self.wind_mode is not None:
-            check_choice("wind_mode", self.wind_mode, WIND_MODES)
-        self._set("duration_s", optional_range("duration_s", self.duration_s, 0.0, DURATION_MAX_S, "s"))
-        self._set("dt_s", optional_range("dt_s", self.dt_s, 0.0, DT_MAX_S, "s"))
-        check_choice("preset", self.preset, PRESETS)
-        check_choice("switches", self.switches, SWITCH_PRESETS)
-        if not isinstance(self.aero_table, str):
-            raise ParameterError(f"aero_table={self.aero_table!r} must be a table name or a CSV path")
-        if self.aero_table not in TABLE_NAMES:
-            from railwind.physics.aero import load_aero_table
+def _sim_options_doc() -> str:
+    lines = ["Options passed through to every :func:`railwind.simulate` call of a study.", "",
+             "The fields are the :class:`~railwind.options.RunOptions` that are not study axes",
+             "(:func:`railwind.options.passthrough_fields`), with their defaults and checks.", "",
+             "Attributes", "----------"]  # fmt: skip
+    for name in passthrough_fields():
+        s = spec(name)
+        lines += [f"{name} : {s.kind}", f"    {s.doc} {s.describe()}."]
+    return "\n".join(lines) + "\n"
 
-            try:
-                load_aero_table(self.aero_table)
-            except ParameterError as exc:
-                raise ParameterError(f"aero_table: {exc}") from None
-        self._set("eval_length_m", check_range("eval_length_m", self.eval_length_m, 0.0,
-                                               EVAL_LENGTH_MAX_M, unit="m"))  # fmt: skip
-        self._set("kick_mm", check_range("kick_mm", self.kick_mm, *KICK_RANGE_MM,
-                                         low_inclusive=True, unit="mm"))  # fmt: skip
 
-    def sim_options(self) -> dict[str, Any]:
-        """The pass-through fields as a dict (the :class:`~railwind.analysis.Case` fields)."""
-        return {f.name: getattr(self, f.name) for f in fields(SimOptions)}
+#: Generated from :class:`~railwind.options.RunOptions`, so a new run option needs no edit here.
+SimOptions = make_dataclass(
+    "SimOptions",
+    [(f.name, f.type, field(default=f.default, metadata=f.metadata))
+     for f in fields(RunOptions) if f.name in passthrough_fields()],
+    bases=(Config,),
+    frozen=True,
+    namespace={"__post_init__": _validate_sim_options, "_validate_sim_options": _validate_sim_options,
+               "sim_options": _sim_options, "_set": _set, "__doc__": _sim_options_doc(),
+               "__module__": __name__},
+)  # fmt: skip

@@ -21,13 +21,14 @@ import os
 import socket
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import railwind
+from railwind.options import RunOptions, default
 
 #: Bump when the row layout or the meaning of a case changes: old store files then no longer
 #: match any key and are recomputed instead of being mixed into a new table.
@@ -51,32 +52,18 @@ HEADLINE_COLUMNS = ("outcome", "safe") + tuple(
 
 
 @dataclass(frozen=True)
-class Case:
-    """Every input of one run.
+class Case(RunOptions):
+    """Every input of one run: the :class:`~railwind.options.RunOptions` and the wind profile.
+
+    The run options come first, in their order (``Case(60, 90, 17.2, "low", "linear", 0)`` is
+    speed, wind angle, wind speed, irregularities, creep and seed), validated on creation.
 
     Attributes
     ----------
-    speed_kmh : float
-        Vehicle speed [km/h].
-    wind_angle_deg : float
-        Angle between the direction of travel and where the wind blows to [deg].
-    wind_speed_ms : float
-        Mean wind speed U [m/s] (0 = calm).
-    irregularities : {"none", "low", "high"}
-        ORE B176 level.
-    creep : {"linear", "nonlinear", "paper"} or None
-        Creep law; None = from ``switches``.
-    seed : int
-        Seed of irregularities and turbulence.
-    wind_to : {1, -1} or None
-        Wind direction (+1 towards the outer rail, spec §14.7); None = from ``switches``.
-    radius_m, cant_rad, turbulence, wind_mode, duration_s, dt_s, preset, switches, aero_table,
-    eval_length_m, kick_mm
-        As in :func:`railwind.simulate` (``preset`` is its ``preset_name``).
     wind_profile : {"standard", "slow_ramp", "gust"}
-        ``standard``: :func:`railwind.simulate`'s wind (mean + optional turbulence, 1.5 s cosine
-        ramp). ``slow_ramp``: steady mean wind ramped in over ``ramp_s`` and the statistics
-        window after it (:func:`run_slow_ramp`). ``gust``: the Chinese-hat gust of
+        ``standard``: :func:`railwind.simulate`'s wind (mean + optional turbulence, cosine ramp
+        of ``wind_ramp_s``). ``slow_ramp``: steady mean wind ramped in over ``ramp_s`` and the
+        statistics window after it (:func:`run_slow_ramp`). ``gust``: the Chinese-hat gust of
         :func:`railwind.physics.wind.chinese_hat_gust` on the mean wind (:func:`run_gust`).
         Both non-standard profiles have no turbulence.
     ramp_s : float or None
@@ -87,24 +74,6 @@ class Case:
         Time constant T of the gust [s]; None = the integral time scale of u.
     """
 
-    speed_kmh: float
-    wind_angle_deg: float
-    wind_speed_ms: float
-    irregularities: str
-    creep: str | None
-    seed: int
-    wind_to: int | None = None
-    radius_m: float = 6250.0
-    cant_rad: float = 0.0873
-    turbulence: bool = True
-    wind_mode: str | None = None
-    duration_s: float | None = None
-    dt_s: float | None = None
-    preset: str = "appendix2"
-    switches: str = "physical"
-    aero_table: str = "sin2"
-    eval_length_m: float = 1000.0
-    kick_mm: float = 0.0
     wind_profile: str = "standard"
     ramp_s: float | None = None
     gust_peak_factor: float | None = None
@@ -113,17 +82,13 @@ class Case:
     def __post_init__(self) -> None:
         from railwind.errors import check_choice
 
+        super().__post_init__()
         check_choice("wind_profile", self.wind_profile, WIND_PROFILES)
         # Normalise numeric types so that 60 and 60.0 give the same key.
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
-                if f.name in ("seed", "wind_to"):
-                    object.__setattr__(self, f.name, int(v))
-                else:
-                    object.__setattr__(self, f.name, float(v))
-            elif isinstance(v, np.bool_):
-                object.__setattr__(self, f.name, bool(v))
+        for name in ("ramp_s", "gust_peak_factor", "gust_time_constant_s"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, float(v))
 
     def canonical(self) -> Case:
         """The same physics with the inputs that cannot matter normalised away.
@@ -133,16 +98,13 @@ class Case:
         runs once; parameters of a profile not in use are dropped.
         """
         if self.wind_speed_ms == 0.0:
-            return _replace(self, wind_angle_deg=0.0, turbulence=False, wind_profile="standard",
+            return self.replace(wind_angle_deg=0.0, turbulence=False, wind_profile="standard",
                             ramp_s=None, gust_peak_factor=None, gust_time_constant_s=None)  # fmt: skip
         if self.wind_profile == "gust":
-            return _replace(self, turbulence=False, ramp_s=None)
+            return self.replace(turbulence=False, ramp_s=None)
         if self.wind_profile == "slow_ramp":
-            return _replace(self, turbulence=False, gust_peak_factor=None, gust_time_constant_s=None)
-        return _replace(self, ramp_s=None, gust_peak_factor=None, gust_time_constant_s=None)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+            return self.replace(turbulence=False, gust_peak_factor=None, gust_time_constant_s=None)
+        return self.replace(ramp_s=None, gust_peak_factor=None, gust_time_constant_s=None)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Case:
@@ -155,10 +117,7 @@ class Case:
         serve rows of an older model: after any change to the physics, the criteria or the row
         layout every case is computed again.
         """
-        payload = {"schema": STORE_SCHEMA, "railwind": railwind.__version__,
-                   "code": code_fingerprint(), "case": self.to_dict()}  # fmt: skip
-        text = json.dumps(payload, sort_keys=True, allow_nan=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        return case_key(self.key_dict(), code_fingerprint())
 
     def label(self) -> str:
         """A short readable name (file names of recordings, error messages)."""
@@ -171,40 +130,40 @@ class Case:
         )
 
     def simulate_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :func:`railwind.simulate` (without the wind-profile fields)."""
-        d = self.to_dict()
-        for k in ("wind_profile", "ramp_s", "gust_peak_factor", "gust_time_constant_s"):
-            d.pop(k)
-        d["preset_name"] = d.pop("preset")
-        return d
+        """Keyword arguments of :func:`railwind.simulate` (the run options)."""
+        return self.run_options().to_dict()
 
     @property
     def estimated_steps(self) -> float:
         """Rough cost (RK4 steps) for scheduling the longest cases first."""
         dt = self.dt_s or 5e-4
         v = self.speed_kmh / 3.6
-        dur = self.duration_s if self.duration_s is not None else (self.eval_length_m + 60.0) / v + 1.5
+        dur = self.duration_s if self.duration_s is not None else (
+            (self.eval_length_m + 60.0) / v + self.wind_ramp_s)  # fmt: skip
         return dur / dt
+
+
+def case_key(case: dict[str, Any], code: str) -> str:
+    """The store key [16 hex] of a case's :meth:`~railwind.options.RunOptions.key_dict` under
+    the code fingerprint ``code``: a hash of the store schema, the package version, the code and
+    the case, so a key changes exactly when one of them does."""
+    payload = {"schema": STORE_SCHEMA, "railwind": railwind.__version__, "code": code, "case": case}
+    text = json.dumps(payload, sort_keys=True, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 @functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """Hash of the source that determines a row: physics, simulate, criteria, this module and
-    the shipped coefficient tables [16 hex]."""
+    """Hash of the source that determines a row: physics, simulate, criteria, the run options,
+    this module and the shipped coefficient tables [16 hex]."""
     root = Path(railwind.__file__).parent
     files = sorted([*(root / "physics").glob("*.py"), root / "simulation.py", root / "criteria.py",
-                    Path(__file__), *(root / "data").glob("aero_*.csv")])  # fmt: skip
+                    root / "options.py", Path(__file__), *(root / "data").glob("aero_*.csv")])  # fmt: skip
     h = hashlib.sha256()
     for f in files:
         h.update(f.relative_to(root).as_posix().encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
-
-
-def _replace(case: Case, **changes: Any) -> Case:
-    d = case.to_dict()
-    d.update(changes)
-    return Case(**d)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -229,8 +188,8 @@ def simulate_wind_series(
         Vehicle speed [km/h].
     wind_along : callable
         ``wind_along(t_s, t_ramp_s, t_window_s)`` -> horizontal wind speed [m/s] at the sample
-        times ``t_s`` (step :data:`railwind.simulation.WIND_DT_S`), before the 1.5 s cosine
-        ramp that starts at ``t_ramp_s``; ``t_window_s`` is the start of the statistics window.
+        times ``t_s`` (step :data:`railwind.simulation.WIND_DT_S`), before the ``wind_ramp_s``
+        cosine ramp that starts at ``t_ramp_s``; ``t_window_s`` is the start of the statistics window.
     duration : callable
         ``duration(t_ramp_s, t_window_s)`` -> simulated time [s] (``t_window_s`` includes
         ``window_delay_s``).
@@ -250,8 +209,9 @@ def simulate_wind_series(
     from railwind.simulation import schedule, simulate
 
     kwargs.pop("turbulence", None)
-    params = kwargs.get("params")
-    t_ramp, t_window = schedule(speed_kmh, params, preset_name=kwargs.get("preset_name", "appendix2"))
+    t_ramp, t_window = schedule(speed_kmh, kwargs.get("params"),
+                                preset_name=kwargs.get("preset", kwargs.get("preset_name", "appendix2")),
+                                wind_ramp_s=kwargs.get("wind_ramp_s", default("wind_ramp_s")))  # fmt: skip
     t_window += float(window_delay_s)
     return simulate(
         speed_kmh, wind_angle_deg=wind_angle_deg, wind_series=wind_along,
@@ -275,7 +235,7 @@ def gust_timing(case: Case) -> tuple[float, float, float]:
 def run_gust(case: Case):
     """Simulate ``case`` under the Chinese-hat gust on its mean wind speed.
 
-    The mean wind U ramps in with the usual 1.5 s cosine; the gust
+    The mean wind U ramps in with the cosine of ``wind_ramp_s``; the gust
     ``U + g I_u U exp(-|t - t_p| / T)`` (:func:`railwind.physics.wind.chinese_hat_gust`) peaks
     ``max(4 T, 2 s)`` after the statistics window opens, and the run ends ``5 T`` after the peak
     (0.7 % of the amplitude left). The statistics window therefore covers the approach, the gust
@@ -321,9 +281,7 @@ def run_slow_ramp(case: Case):
     kw.pop("turbulence")
     kw.pop("duration_s")
     v_ms = case.speed_kmh / 3.6
-    from railwind.simulation import WIND_RAMP_S
-
-    delay = max(T - WIND_RAMP_S, 0.0)  # simulate's window opens WIND_RAMP_S after the ramp start
+    delay = max(T - case.wind_ramp_s, 0.0)  # simulate's window opens wind_ramp_s after the ramp start
     return simulate_wind_series(
         kw.pop("speed_kmh"), lambda tw, t_ramp, t_window: U * cosine_ramp(tw, t_ramp, T),
         duration=lambda t_ramp, t_window: t_window + case.eval_length_m / v_ms,
@@ -343,7 +301,7 @@ def simulate_case(case: Case, *, keep_states: bool = True):
         return run_slow_ramp(case)
     from railwind.simulation import simulate
 
-    return simulate(**case.simulate_kwargs(), on_divergence="report", record_state=keep_states)
+    return simulate(options=case.run_options(), on_divergence="report", record_state=keep_states)
 
 
 def _flatten(summary: dict[str, Any]) -> dict[str, Any]:

@@ -63,15 +63,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
-from railwind.analysis._config import (
-    ANGLE_RANGE_DEG,
-    SPEED_RANGE_KMH,
-    WIND_RANGE_MS,
-    SimOptions,
-    choice_tuple,
-    float_tuple,
-    seed_tuple,
-)
+from railwind.analysis._config import SimOptions, option_tuple
 from railwind.analysis.case import Case
 from railwind.analysis.engine import Engine, make_engine
 from railwind.analysis.progress import Progress
@@ -79,6 +71,7 @@ from railwind.analysis.runner import execute
 from railwind.analysis.store import ResultStore
 from railwind.analysis.tables import tidy_frame, write_table, write_toml
 from railwind.errors import ParameterError, check_choice, check_range
+from railwind.options import check_option, spec
 
 SCENARIOS = ("steady", "step", "turbulent", "gust")
 
@@ -140,21 +133,21 @@ class CWCConfig(SimOptions):
 
     def __post_init__(self) -> None:
         from railwind import criteria
-        from railwind.physics.params import CREEP_MODELS
-        from railwind.simulation import IRREGULARITY_LEVELS
 
-        self._set("speeds_kmh", float_tuple("speeds_kmh", self.speeds_kmh, *SPEED_RANGE_KMH, "km/h"))
-        self._set("angles_deg", float_tuple("angles_deg", self.angles_deg, *ANGLE_RANGE_DEG, "deg"))
+        for name, option in (("speeds_kmh", "speed_kmh"), ("angles_deg", "wind_angle_deg"),
+                             ("wind_to", "wind_to"), ("seeds", "seed")):  # fmt: skip
+            self._set(name, option_tuple(name, getattr(self, name), option))
+        for name in ("irregularities", "creep"):
+            self._set(name, check_option(name, getattr(self, name)))
+        if self.creep is None:
+            raise ParameterError(f"creep=None is not allowed; {spec('creep').describe()}")
         if 0.0 in self.angles_deg:
             raise ParameterError("angles_deg must not contain 0: a wind along the track has no "
                                  "critical speed; allowed range (0, 180] deg")  # fmt: skip
         check_choice("scenario", self.scenario, SCENARIOS)
         check_choice("criterion", self.criterion, tuple(criteria.LIMIT_SETS))
-        self._set("wind_to", choice_tuple("wind_to", self.wind_to, (1, -1)))
-        check_choice("irregularities", self.irregularities, IRREGULARITY_LEVELS)
-        check_choice("creep", self.creep, CREEP_MODELS)
-        self._set("seeds", seed_tuple("seeds", self.seeds))
-        self._set("u_max_ms", check_range("u_max_ms", self.u_max_ms, 0.0, WIND_RANGE_MS[1], unit="m/s"))
+        self._set("u_max_ms", check_range("u_max_ms", self.u_max_ms, 0.0, spec("wind_speed_ms").high,
+                                          unit="m/s"))  # fmt: skip
         self._set("tol_ms", check_range("tol_ms", self.tol_ms, 0.0, self.u_max_ms, unit="m/s"))
         if self.ramp_s is not None:
             self._set("ramp_s", check_range("ramp_s", self.ramp_s, 0.0, 120.0, unit="s"))

@@ -20,15 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-from railwind.analysis._config import (
-    ANGLE_RANGE_DEG,
-    SPEED_RANGE_KMH,
-    WIND_RANGE_MS,
-    SimOptions,
-    choice_tuple,
-    float_tuple,
-    seed_tuple,
-)
+from railwind.analysis._config import SimOptions, option_tuple
 from railwind.analysis.case import Case
 from railwind.errors import ParameterError, check_choice
 
@@ -38,6 +30,18 @@ PAPER_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(60, 301, 20)
 PAPER_ANGLES_DEG: tuple[float, ...] = (0.0, 30.0, 60.0, 90.0)
 #: The paper's mean wind speed [m/s].
 PAPER_WIND_MS = 17.2
+
+
+#: The axes of the grid and the run option each one lists.
+AXES = {
+    "speeds_kmh": "speed_kmh",
+    "angles_deg": "wind_angle_deg",
+    "wind_speed_ms": "wind_speed_ms",
+    "irregularities": "irregularities",
+    "creep": "creep",
+    "seeds": "seed",
+    "wind_to": "wind_to",
+}
 
 
 @dataclass(frozen=True)
@@ -82,24 +86,13 @@ class SweepGrid(SimOptions):
     limit_set: str = "paper"
     calm_at_zero_angle: bool = True
 
-    LIST_FIELDS: ClassVar[tuple[str, ...]] = (
-        "speeds_kmh", "angles_deg", "wind_speed_ms", "irregularities", "creep", "seeds", "wind_to",
-    )  # fmt: skip
+    LIST_FIELDS: ClassVar[tuple[str, ...]] = tuple(AXES)
 
     def __post_init__(self) -> None:
         from railwind import criteria
-        from railwind.physics.params import CREEP_MODELS
-        from railwind.simulation import IRREGULARITY_LEVELS
 
-        self._set("speeds_kmh", float_tuple("speeds_kmh", self.speeds_kmh, *SPEED_RANGE_KMH, "km/h"))
-        self._set("angles_deg", float_tuple("angles_deg", self.angles_deg, *ANGLE_RANGE_DEG, "deg"))
-        self._set("wind_speed_ms", float_tuple("wind_speed_ms", self.wind_speed_ms, *WIND_RANGE_MS,
-                                               "m/s"))  # fmt: skip
-        self._set("irregularities", choice_tuple("irregularities", self.irregularities,
-                                                 IRREGULARITY_LEVELS))  # fmt: skip
-        self._set("creep", choice_tuple("creep", self.creep, CREEP_MODELS))
-        self._set("seeds", seed_tuple("seeds", self.seeds))
-        self._set("wind_to", choice_tuple("wind_to", self.wind_to, (1, -1)))
+        for name, option in AXES.items():
+            self._set(name, option_tuple(name, getattr(self, name), option))
         check_choice("limit_set", self.limit_set, tuple(criteria.LIMIT_SETS))
         if not isinstance(self.calm_at_zero_angle, bool):
             raise ParameterError(f"calm_at_zero_angle={self.calm_at_zero_angle!r} must be true or false")

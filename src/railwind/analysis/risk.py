@@ -28,20 +28,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from railwind.analysis._config import (
-    ANGLE_RANGE_DEG,
-    SPEED_RANGE_KMH,
-    WIND_RANGE_MS,
-    SimOptions,
-    choice_tuple,
-)
+from railwind.analysis._config import SimOptions, option_tuple
 from railwind.analysis.case import FAILED_OUTCOMES, Case
 from railwind.analysis.engine import Engine, make_engine
 from railwind.analysis.progress import Progress
 from railwind.analysis.runner import execute
 from railwind.analysis.store import ResultStore
 from railwind.analysis.tables import tidy_frame, write_table, write_toml
-from railwind.errors import ParameterError, check_choice, check_range
+from railwind.errors import ParameterError
+from railwind.options import check_option
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
@@ -131,18 +126,9 @@ class RiskConfig(SimOptions):
     LIST_FIELDS: ClassVar[tuple[str, ...]] = ("wind_to",)
 
     def __post_init__(self) -> None:
-        from railwind.physics.params import CREEP_MODELS
-        from railwind.simulation import IRREGULARITY_LEVELS
-
-        self._set("speed_kmh", check_range("speed_kmh", self.speed_kmh, *SPEED_RANGE_KMH,
-                                           low_inclusive=True, unit="km/h"))  # fmt: skip
-        self._set("wind_speed_ms", check_range("wind_speed_ms", self.wind_speed_ms, *WIND_RANGE_MS,
-                                               low_inclusive=True, unit="m/s"))  # fmt: skip
-        self._set("wind_angle_deg", check_range("wind_angle_deg", self.wind_angle_deg,
-                                                *ANGLE_RANGE_DEG, low_inclusive=True, unit="deg"))
-        check_choice("irregularities", self.irregularities, IRREGULARITY_LEVELS)
-        check_choice("creep", self.creep, CREEP_MODELS)
-        self._set("wind_to", choice_tuple("wind_to", self.wind_to, (1, -1)))
+        for name in ("speed_kmh", "wind_speed_ms", "wind_angle_deg", "irregularities", "creep"):
+            self._set(name, check_option(name, getattr(self, name)))
+        self._set("wind_to", option_tuple("wind_to", self.wind_to, "wind_to"))
         for name in ("n_samples", "base_seed"):
             v = getattr(self, name)
             low = 1 if name == "n_samples" else 0
