@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from railwind.cli_options import add_run_options
 from railwind.errors import ParameterError, SimulationDiverged
 
 app = typer.Typer(
@@ -27,39 +28,16 @@ def fail(message: str) -> None:
 
 
 @app.command()
+@add_run_options()
 def simulate(
-    speed_kmh: Annotated[float, typer.Option(help="Vehicle speed [km/h].")] = 120.0,
-    radius_m: Annotated[float, typer.Option(help="Curve radius [m]; inf = tangent.")] = 6250.0,
-    cant_rad: Annotated[float, typer.Option(help="Cant angle [rad].")] = 0.0873,
-    wind_speed_ms: Annotated[float, typer.Option(help="Mean wind speed [m/s]; 0 = no wind.")] = 17.2,
-    wind_angle_deg: Annotated[
-        float, typer.Option(help="Angle between travel and where the wind blows to [deg].")
-    ] = 90.0,
-    turbulence: Annotated[bool, typer.Option(help="Simiu-Scanlan turbulence.")] = True,
-    wind_mode: Annotated[
-        str | None, typer.Option(help="paper | relative (default: from --switches).")
-    ] = None,
-    wind_to: Annotated[
-        int | None, typer.Option(help="+1 towards the outer rail, -1 the other way.")
-    ] = None,
-    irregularities: Annotated[str, typer.Option(help="none | low | high (ORE B176).")] = "low",
-    creep: Annotated[
-        str | None, typer.Option(help="linear | nonlinear | paper (default: from --switches).")
-    ] = None,
-    duration_s: Annotated[
-        float | None, typer.Option(help="Simulated time [s] (default: ramps + 1000 m).")
-    ] = None,
-    dt_s: Annotated[float | None, typer.Option(help="RK4 step [s].")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of irregularities and turbulence.")] = 0,
-    preset: Annotated[str, typer.Option(help="appendix2 | loaded.")] = "appendix2",
-    switches: Annotated[str, typer.Option(help="physical | paper.")] = "physical",
-    eval_length_m: Annotated[float, typer.Option(help="Statistics window length [m].")] = 1000.0,
-    kick_mm: Annotated[float, typer.Option(help="Initial lateral wheelset offset [mm].")] = 0.0,
-    aero_table: Annotated[str, typer.Option(help="sin2 | bluff_box | low_yaw | CSV path.")] = "sin2",
+    run_options: dict,
     out: Annotated[
         Path | None, typer.Option(help="Write time histories (.parquet or .csv).")
     ] = None,
     plot: Annotated[Path | None, typer.Option(help="Write a PNG of the indices.")] = None,
+    plot_wheels: Annotated[
+        bool, typer.Option(help="Draw every wheel in the plot, not only the envelope.")
+    ] = False,
     rrd: Annotated[Path | None, typer.Option(help="Write a rerun recording (.rrd).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
@@ -67,14 +45,7 @@ def simulate(
     from railwind.simulation import simulate as run
 
     try:
-        result = run(
-            speed_kmh, radius_m=radius_m, cant_rad=cant_rad, wind_speed_ms=wind_speed_ms,
-            wind_angle_deg=wind_angle_deg, turbulence=turbulence, wind_mode=wind_mode,
-            wind_to=wind_to, irregularities=irregularities, creep=creep, duration_s=duration_s,
-            dt_s=dt_s, seed=seed, preset_name=preset, switches=switches,
-            eval_length_m=eval_length_m, kick_mm=kick_mm, aero_table=aero_table,
-            on_divergence="report",
-        )  # fmt: skip
+        result = run(**run_options, on_divergence="report")
     except ParameterError as exc:
         fail(str(exc))
     except SimulationDiverged as exc:
@@ -84,7 +55,7 @@ def simulate(
     if plot is not None:
         from railwind.plots import plot_indices
 
-        plot_indices(result, plot)
+        plot_indices(result, plot, per_wheel=plot_wheels)
     if rrd is not None:
         from railwind.telemetry import record_result
 
@@ -119,22 +90,30 @@ def _print_summary(s: dict) -> None:
     t.add_column("index")
     t.add_column("max", justify="right")
     t.add_column("where / when")
+    t.add_column("settled", justify="right")
     t.add_column("limit", justify="right")
 
     def fmt(v):
         return "-" if v is None else f"{v:.3f}"
 
     rows = (
-        ("derailment quotient Q/P", "max_derailment_quotient"),
-        ("offload factor dP/Ps", "max_offload_factor"),
-        ("overturn factor D", "max_overturn_factor"),
+        ("derailment quotient Q/P", "derailment_quotient"),
+        ("offload factor dP/Ps", "offload_factor"),
+        ("overturn factor D", "overturn_factor"),
     )
-    for label, key in rows:
-        where = s.get(f"{key}_wheel") or s.get(f"{key}_wheelset") or ""
+    for label, name in rows:
+        key = f"max_{name}"
+        where = s.get(f"{key}_wheel") or ""
         when = s.get(f"{key}_time_s")
-        t.add_row(label, fmt(s.get(key)), f"{where} {'' if when is None else f'{when:.2f} s'}",
-                  "0.8")  # fmt: skip
+        at = f"{where} {'' if when is None else f'{when:.2f} s'}"
+        settled = s.get(f"settled_{name}")
+        settled_at = f"{fmt(settled)} {s.get(f'settled_{name}_wheel') or ''}".rstrip()
+        t.add_row(label, fmt(s.get(key)), at, settled_at, f"{s.get('limit', 0.8):g}")
     Console().print(t)
+    if s.get("settle_window_s"):
+        lo, hi = s["settle_window_s"]
+        typer.echo(f"settled: mean over {lo:.2f}-{hi:.2f} s, the end of the window; the maxima "
+                   "also hold the response to the wind ramp")  # fmt: skip
     typer.echo(
         f"outcome: {s['outcome']}  safe: {s['safe']}  window: {s['window_s'][0]:.2f}-"
         f"{s['window_s'][1]:.2f} s  dt: {s['dt_s']} s  steps: {s['steps']}  "

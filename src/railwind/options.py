@@ -108,49 +108,105 @@ class RunOptions:
     unit, range and doc are in :func:`spec`; :func:`options_table` prints them all.
     """
 
-    speed_kmh: float = _opt(120.0, "Vehicle speed (V_min = 1 m/s, spec §14.13).", unit="km/h",
-                            low=3.6, high=1000.0, axis=True)  # fmt: skip
-    wind_angle_deg: float = _opt(90.0, "Angle between travel and where the wind blows to (90 = "
-                                 "pure cross-wind).", unit="deg", low=0.0, high=180.0, axis=True)  # fmt: skip
-    wind_speed_ms: float = _opt(17.2, "Mean wind speed U; 0 = no wind.", unit="m/s", low=0.0,
-                                high=60.0, axis=True)  # fmt: skip
-    irregularities: str = _opt("low", "ORE B176 irregularity level (spec §6).", kind="choice",
-                               choices=IRREGULARITY_LEVELS, axis=True)  # fmt: skip
-    creep: str | None = _opt(None, "Creep law (spec §5.5); none = from switches.", kind="choice",
-                             choices="railwind.physics.params:CREEP_MODELS", optional=True,
-                             axis=True)  # fmt: skip
-    seed: int = _opt(0, "Seed of irregularities and turbulence (SeedSequence(seed).spawn(2)).",
-                     kind="integer", low=0, axis=True)  # fmt: skip
-    wind_to: int | None = _opt(None, "Wind direction: +1 towards the outer rail, -1 the other way "
-                               "(spec §14.7); none = from switches.", kind="choice", choices=(1, -1),
-                               optional=True, axis=True)  # fmt: skip
-    radius_m: float = _opt(6250.0, "Curve radius; inf = tangent track.", kind="radius", unit="m",
-                           low=100.0)  # fmt: skip
-    cant_rad: float = _opt(0.0873, "Cant (superelevation) angle phi_se.", unit="rad", low=-0.2,
-                           high=0.2)  # fmt: skip
-    turbulence: bool = _opt(True, "Add Simiu-Scanlan turbulence u, w to the mean wind (spec §7.1).",
-                            kind="bool")  # fmt: skip
-    wind_mode: str | None = _opt(None, "Aerodynamic force form (spec §7.2); none = from switches.",
-                                 kind="choice", choices="railwind.physics.params:WIND_MODES",
-                                 optional=True)  # fmt: skip
-    duration_s: float | None = _opt(None, "Simulated time; none = ramps + eval_length_m of track.",
-                                    unit="s", low=0.0, high=3600.0, low_inclusive=False,
-                                    optional=True)  # fmt: skip
-    dt_s: float | None = _opt(None, "RK4 step; none = the contact model's (5e-4 s physical, 1e-4 s "
-                              "paper).", unit="s", low=0.0, high=0.01, low_inclusive=False,
-                              optional=True)  # fmt: skip
-    preset: str = _opt("appendix2", "Vehicle parameter preset.", kind="choice",
-                       choices="railwind.physics.params:PRESETS")  # fmt: skip
-    switches: str = _opt("physical", "Model switch set (spec §0, §14.9).", kind="choice",
-                         choices="railwind.physics.params:SWITCH_PRESETS")  # fmt: skip
+    speed_kmh: float = _opt(
+        120.0, "Vehicle speed (V_min = 1 m/s, spec §14.13).", unit="km/h", low=3.6, high=1000.0, axis=True
+    )
+    wind_angle_deg: float = _opt(
+        90.0,
+        "Angle between travel and where the wind blows to (90 = pure cross-wind).",
+        unit="deg",
+        low=0.0,
+        high=180.0,
+        axis=True,
+    )
+    wind_speed_ms: float = _opt(
+        17.2, "Mean wind speed U; 0 = no wind.", unit="m/s", low=0.0, high=60.0, axis=True
+    )
+    irregularities: str = _opt(
+        "low", "ORE B176 irregularity level (spec §6).", kind="choice", choices=IRREGULARITY_LEVELS, axis=True
+    )
+    creep: str | None = _opt(
+        None,
+        "Creep law (spec §5.5); none = from switches.",
+        kind="choice",
+        choices="railwind.physics.params:CREEP_MODELS",
+        optional=True,
+        axis=True,
+    )
+    seed: int = _opt(
+        0,
+        "Seed of irregularities and turbulence (SeedSequence(seed).spawn(2)).",
+        kind="integer",
+        low=0,
+        axis=True,
+    )
+    wind_to: int | None = _opt(
+        None,
+        "Wind direction: +1 towards the outer rail, -1 the other way (spec §14.7); none = from switches.",
+        kind="choice",
+        choices=(1, -1),
+        optional=True,
+        axis=True,
+    )
+    radius_m: float = _opt(6250.0, "Curve radius; inf = tangent track.", kind="radius", unit="m", low=100.0)
+    cant_rad: float = _opt(0.0873, "Cant (superelevation) angle phi_se.", unit="rad", low=-0.2, high=0.2)
+    turbulence: bool = _opt(
+        True, "Add Simiu-Scanlan turbulence u, w to the mean wind (spec §7.1).", kind="bool"
+    )
+    wind_mode: str | None = _opt(
+        None,
+        "Aerodynamic force form (spec §7.2); none = from switches.",
+        kind="choice",
+        choices="railwind.physics.params:WIND_MODES",
+        optional=True,
+    )
+    duration_s: float | None = _opt(
+        None,
+        "Simulated time; none = ramps + eval_length_m of track.",
+        unit="s",
+        low=0.0,
+        high=3600.0,
+        low_inclusive=False,
+        optional=True,
+    )
+    dt_s: float | None = _opt(
+        None,
+        "RK4 step; none = the contact model's (5e-4 s physical, 1e-4 s paper).",
+        unit="s",
+        low=0.0,
+        high=0.01,
+        low_inclusive=False,
+        optional=True,
+    )
+    preset: str = _opt(
+        "appendix2", "Vehicle parameter preset.", kind="choice", choices="railwind.physics.params:PRESETS"
+    )
+    switches: str = _opt(
+        "physical",
+        "Model switch set (spec §0, §14.9).",
+        kind="choice",
+        choices="railwind.physics.params:SWITCH_PRESETS",
+    )
     aero_table: str = _opt("sin2", "Aerodynamic coefficient table name or CSV path.", kind="table")
-    eval_length_m: float = _opt(1000.0, "Track length of the statistics window.", unit="m", low=0.0,
-                                high=1e5, low_inclusive=False)  # fmt: skip
-    kick_mm: float = _opt(0.0, "Initial lateral displacement of all wheelsets, with kinematic roll "
-                          "(spec §14.12).", unit="mm", low=-9.0, high=9.0)  # fmt: skip
-    wind_ramp_s: float = _opt(1.5, "Cosine ramp of mean wind and turbulence; the statistics window "
-                              "opens when it ends (spec §14.13).", unit="s", low=0.0, high=120.0,
-                              low_inclusive=False, key_default_omitted=True)  # fmt: skip
+    eval_length_m: float = _opt(
+        1000.0, "Track length of the statistics window.", unit="m", low=0.0, high=1e5, low_inclusive=False
+    )
+    kick_mm: float = _opt(
+        0.0,
+        "Initial lateral displacement of all wheelsets, with kinematic roll (spec §14.12).",
+        unit="mm",
+        low=-9.0,
+        high=9.0,
+    )
+    wind_ramp_s: float = _opt(
+        1.5,
+        "Cosine ramp of mean wind and turbulence; the statistics window opens when it ends (spec §14.13).",
+        unit="s",
+        low=0.0,
+        high=120.0,
+        low_inclusive=False,
+        key_default_omitted=True,
+    )
 
     def __post_init__(self) -> None:
         for f in fields(RunOptions):
@@ -364,8 +420,11 @@ def with_option_keywords(fn: Any, names: Iterable[str] | None = None) -> Any:
     sig = inspect.signature(fn)
     params = [p for p in sig.parameters.values() if p.kind is not inspect.Parameter.VAR_KEYWORD]
     taken = {p.name for p in params}
-    extra = [inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=_DEFAULTS[n])
-             for n in (names or _SPECS) if n not in taken]  # fmt: skip
+    extra = [
+        inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=_DEFAULTS[n])
+        for n in (names or _SPECS)
+        if n not in taken
+    ]
     fn.__signature__ = sig.replace(parameters=params + extra)
     if fn.__doc__ and "    Returns\n" in fn.__doc__:
         fn.__doc__ = fn.__doc__.replace("    Returns\n", numpydoc_section(names) + "    Returns\n", 1)

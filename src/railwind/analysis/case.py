@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 import railwind
+from railwind.errors import strict_keywords
 from railwind.options import RunOptions, default
 
 #: Bump when the row layout or the meaning of a case changes: old store files then no longer
@@ -289,6 +290,7 @@ def run_slow_ramp(case: Case):
     )  # fmt: skip
 
 
+@strict_keywords
 def simulate_case(case: Case, *, keep_states: bool = True):
     """The :class:`~railwind.simulation.SimulationResult` of ``case`` (divergence reported).
 
@@ -415,6 +417,7 @@ def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+@strict_keywords
 def run_case(
     case: Case, *, rrd_path: str | os.PathLike | None = None, rrd_unsafe_only: bool = False
 ) -> dict[str, Any]:

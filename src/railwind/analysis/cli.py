@@ -18,29 +18,20 @@ from typing import Annotated, Any
 
 import typer
 
+from railwind.cli_options import add_run_options, help_text
+from railwind.options import passthrough_fields
+
+# The pass-through options of every study (radius, cant, dt, preset, ...) are generated from
+# railwind.options.RunOptions by add_run_options; only the axes and the study's own settings are
+# written out here.
+
+#: cwc's default statistics window differs from simulate's.
+CWC_HELP = {"eval_length_m": help_text("eval_length_m", show_default=False) + " Default: 500."}
+
 # ---------------------------------------------------------------------------------------------
-# Shared options (pass-through of `railwind simulate`, engine, output)
+# Shared options (engine, output)
 # ---------------------------------------------------------------------------------------------
 
-RadiusM = Annotated[float | None, typer.Option("--radius-m", help="Curve radius [m]; inf = tangent.")]
-CantRad = Annotated[float | None, typer.Option("--cant-rad", help="Cant angle [rad].")]
-Turbulence = Annotated[
-    bool | None, typer.Option("--turbulence/--no-turbulence", help="Simiu-Scanlan turbulence.")
-]
-WindMode = Annotated[
-    str | None, typer.Option("--wind-mode", help="paper | relative (default: from --switches).")
-]
-DurationS = Annotated[
-    float | None, typer.Option("--duration-s", help="Simulated time [s] (default: ramps + eval length).")
-]
-DtS = Annotated[float | None, typer.Option("--dt-s", help="RK4 step [s].")]
-Preset = Annotated[str | None, typer.Option("--preset", help="appendix2 | loaded.")]
-Switches = Annotated[str | None, typer.Option("--switches", help="physical | paper.")]
-AeroTable = Annotated[
-    str | None, typer.Option("--aero-table", help="sin2 | bluff_box | low_yaw | CSV path.")
-]
-EvalLength = Annotated[float | None, typer.Option("--eval-length-m", help="Statistics window [m].")]
-KickMm = Annotated[float | None, typer.Option("--kick-mm", help="Initial lateral wheelset offset [mm].")]
 Config = Annotated[
     Path | None, typer.Option("--config", help="TOML file with the study's fields (flags override).")
 ]
@@ -82,13 +73,6 @@ def _strs(text: str | None) -> list[str] | None:
     return None if text is None else parse_str_list(text)
 
 
-def _sim_overrides(radius_m, cant_rad, turbulence, wind_mode, duration_s, dt_s, preset, switches,
-                   aero_table, eval_length_m, kick_mm) -> dict[str, Any]:  # fmt: skip
-    return dict(radius_m=radius_m, cant_rad=cant_rad, turbulence=turbulence, wind_mode=wind_mode,
-                duration_s=duration_s, dt_s=dt_s, preset=preset, switches=switches,
-                aero_table=aero_table, eval_length_m=eval_length_m, kick_mm=kick_mm)  # fmt: skip
-
-
 def _build(cls, config: Path | None, overrides: dict[str, Any]):
     base = cls() if config is None else cls.from_toml(config)
     return base.replace(**overrides)
@@ -126,7 +110,9 @@ def _guard(fn):
 # ---------------------------------------------------------------------------------------------
 
 
+@add_run_options(passthrough_fields())
 def sweep(
+    run_options: dict,
     speeds_kmh: Annotated[
         str | None, typer.Option(help="Speeds [km/h]: 60,80,100 or 60:300:20 (default: the paper's).")
     ] = None,
@@ -149,17 +135,6 @@ def sweep(
     limit_set: Annotated[
         str | None, typer.Option(help="Verdict of the summary: paper | en14363 | en14067 | jnr.")
     ] = None,
-    duration_s: DurationS = None,
-    radius_m: RadiusM = None,
-    cant_rad: CantRad = None,
-    turbulence: Turbulence = None,
-    wind_mode: WindMode = None,
-    dt_s: DtS = None,
-    preset: Preset = None,
-    switches: Switches = None,
-    aero_table: AeroTable = None,
-    eval_length_m: EvalLength = None,
-    kick_mm: KickMm = None,
     config: Config = None,
     out: Annotated[Path, typer.Option(help="Output folder (resumes what is already there).")] = Path(
         "out/sweep"
@@ -185,9 +160,7 @@ def sweep(
             speeds_kmh=_floats("speeds_kmh", speeds_kmh), angles_deg=_floats("angles_deg", angles_deg),
             wind_speed_ms=_floats("wind_speed_ms", wind_speed_ms),
             irregularities=_strs(irregularities), creep=_strs(creep), seeds=_ints("seeds", seeds),
-            wind_to=_ints("wind_to", wind_to), limit_set=limit_set,
-            **_sim_overrides(radius_m, cant_rad, turbulence, wind_mode, duration_s, dt_s, preset,
-                             switches, aero_table, eval_length_m, kick_mm),
+            wind_to=_ints("wind_to", wind_to), limit_set=limit_set, **run_options,
         ))  # fmt: skip
         if rrd_dir is not None:
             check_recording_available()
@@ -218,7 +191,9 @@ def sweep(
 # ---------------------------------------------------------------------------------------------
 
 
+@add_run_options(passthrough_fields(), exclude=("turbulence",), help_overrides=CWC_HELP)
 def cwc(
+    run_options: dict,
     speeds_kmh: Annotated[
         str | None, typer.Option(help="Vehicle speeds [km/h] (default 60:300:40).")
     ] = None,
@@ -242,16 +217,6 @@ def cwc(
     gust_time_constant_s: Annotated[
         float | None, typer.Option(help="Gust time constant [s] (default: T_u).")
     ] = None,
-    duration_s: DurationS = None,
-    radius_m: RadiusM = None,
-    cant_rad: CantRad = None,
-    wind_mode: WindMode = None,
-    dt_s: DtS = None,
-    preset: Preset = None,
-    switches: Switches = None,
-    aero_table: AeroTable = None,
-    eval_length_m: EvalLength = None,
-    kick_mm: KickMm = None,
     config: Config = None,
     out: Annotated[Path, typer.Option(help="Output folder (resumable).")] = Path("out/cwc"),
     workers: Workers = None,
@@ -271,9 +236,7 @@ def cwc(
             scenario=scenario, criterion=criterion, wind_to=_ints("wind_to", wind_to),
             irregularities=irregularities, creep=creep, seeds=_ints("seeds", seeds),
             u_max_ms=u_max_ms, tol_ms=tol_ms, ramp_s=ramp_s, gust_peak_factor=gust_peak_factor,
-            gust_time_constant_s=gust_time_constant_s,
-            **_sim_overrides(radius_m, cant_rad, None, wind_mode, duration_s, dt_s, preset,
-                             switches, aero_table, eval_length_m, kick_mm),
+            gust_time_constant_s=gust_time_constant_s, **run_options,
         ))  # fmt: skip
         with _engine(workers, scheduler, dask_local) as eng:
             _write_command(out)
@@ -293,7 +256,9 @@ def cwc(
 # ---------------------------------------------------------------------------------------------
 
 
+@add_run_options(passthrough_fields())
 def risk(
+    run_options: dict,
     speed_kmh: Annotated[float | None, typer.Option(help="Vehicle speed [km/h] (120).")] = None,
     wind_speed_ms: Annotated[float | None, typer.Option(help="Mean wind speed U [m/s] (10).")] = None,
     wind_angle_deg: Annotated[float | None, typer.Option(help="Wind angle [deg] (90).")] = None,
@@ -304,17 +269,6 @@ def risk(
         int | None, typer.Option("--n-samples", "-n", help="Number of seeds N (100).")
     ] = None,
     base_seed: Annotated[int | None, typer.Option(help="Root seed of the sample seeds (0).")] = None,
-    duration_s: DurationS = None,
-    radius_m: RadiusM = None,
-    cant_rad: CantRad = None,
-    turbulence: Turbulence = None,
-    wind_mode: WindMode = None,
-    dt_s: DtS = None,
-    preset: Preset = None,
-    switches: Switches = None,
-    aero_table: AeroTable = None,
-    eval_length_m: EvalLength = None,
-    kick_mm: KickMm = None,
     config: Config = None,
     out: Annotated[Path, typer.Option(help="Output folder (resumable).")] = Path("out/risk"),
     workers: Workers = None,
@@ -332,9 +286,7 @@ def risk(
         cfg = _build(RiskConfig, config, dict(
             speed_kmh=speed_kmh, wind_speed_ms=wind_speed_ms, wind_angle_deg=wind_angle_deg,
             irregularities=irregularities, creep=creep, wind_to=_ints("wind_to", wind_to),
-            n_samples=n_samples, base_seed=base_seed,
-            **_sim_overrides(radius_m, cant_rad, turbulence, wind_mode, duration_s, dt_s, preset,
-                             switches, aero_table, eval_length_m, kick_mm),
+            n_samples=n_samples, base_seed=base_seed, **run_options,
         ))  # fmt: skip
         with _engine(workers, scheduler, dask_local) as eng:
             _write_command(out)

@@ -70,7 +70,7 @@ from railwind.analysis.progress import Progress
 from railwind.analysis.runner import execute
 from railwind.analysis.store import ResultStore
 from railwind.analysis.tables import tidy_frame, write_table, write_toml
-from railwind.errors import ParameterError, check_choice, check_range
+from railwind.errors import ParameterError, check_choice, check_range, strict_keywords
 from railwind.options import check_option, spec
 
 SCENARIOS = ("steady", "step", "turbulent", "gust")
@@ -230,6 +230,7 @@ def _verdict(record: dict[str, Any], criterion: str) -> tuple[bool | None, float
     return (not row[f"{criterion}_passed"]), row.get(f"{criterion}_{crit}_value")
 
 
+@strict_keywords
 def run_cwc(
     config: CWCConfig,
     out: str | os.PathLike,

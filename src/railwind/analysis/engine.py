@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
 
-from railwind.errors import ParameterError
+from railwind.errors import ParameterError, strict_keywords
 
 INSTALL_HINT = "pip install 'railwind[distributed]'"
 
@@ -199,6 +199,7 @@ class DaskEngine(Engine):
             self._cluster.close()
 
 
+@strict_keywords
 def make_engine(
     workers: int | None = None,
     scheduler: str | None = None,

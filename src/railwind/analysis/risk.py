@@ -35,12 +35,13 @@ from railwind.analysis.progress import Progress
 from railwind.analysis.runner import execute
 from railwind.analysis.store import ResultStore
 from railwind.analysis.tables import tidy_frame, write_table, write_toml
-from railwind.errors import ParameterError
+from railwind.errors import ParameterError, strict_keywords
 from railwind.options import check_option
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
 
+@strict_keywords
 def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion.
 
@@ -201,6 +202,7 @@ def _exceedances(row: dict[str, Any]) -> dict[str, bool]:
     return out
 
 
+@strict_keywords
 def run_risk(
     config: RiskConfig,
     out: str | os.PathLike,

@@ -25,6 +25,7 @@ from railwind.analysis.progress import Progress
 from railwind.analysis.runner import execute
 from railwind.analysis.store import ResultStore
 from railwind.analysis.tables import sweep_summary, tidy_frame, write_table, write_toml
+from railwind.errors import strict_keywords
 
 
 @dataclass
@@ -72,6 +73,7 @@ def check_recording_available() -> None:
         )
 
 
+@strict_keywords
 def run_sweep(
     grid: SweepGrid,
     out: str | os.PathLike,
