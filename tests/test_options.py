@@ -49,7 +49,9 @@ def test_analyzer_records_are_built_from_run_options():
         SweepGrid(kick_mm=12.0)
     with pytest.raises(ParameterError, match=r"speeds_kmh\[0\]=2000(\.0)? is outside .*\[3.6, 1000\] km/h"):
         SweepGrid(speeds_kmh=(2000,))
-    with pytest.raises(ParameterError, match=r"wind_ramp_s=0(\.0)? is outside the allowed range \(0, 120\] s"):
+    with pytest.raises(
+        ParameterError, match=r"wind_ramp_s=0(\.0)? is outside the allowed range \(0, 120\] s"
+    ):
         Case(100.0, 90.0, 17.2, "none", None, 0, wind_ramp_s=0.0)
 
 
@@ -75,15 +77,28 @@ def test_new_option_at_its_default_leaves_the_key_alone():
     assert Case.from_dict(json.loads(json.dumps(base.to_dict()))) == base
 
 
-@pytest.mark.parametrize("typo, closest", [("speed_kmhh", "speed_kmh"), ("wind_rampp_s", "wind_ramp_s"),
-                                           ("record_evry", "record_every")])  # fmt: skip
+@pytest.mark.parametrize(
+    "typo, closest",
+    [("speed_kmhh", "speed_kmh"), ("wind_rampp_s", "wind_ramp_s"), ("record_evry", "record_every")],
+)
 def test_simulate_unknown_keyword_is_a_type_error_with_the_closest(typo, closest):
-    with pytest.raises(TypeError, match=rf"got an unexpected keyword argument '{typo}'; did you mean '{closest}'"):
+    with pytest.raises(
+        TypeError, match=rf"got an unexpected keyword argument '{typo}'; did you mean '{closest}'"
+    ):
         railwind.simulate(**{typo: 1})
 
 
 def test_analyzer_functions_reject_unknown_keywords(tmp_path):
-    from railwind.analysis import Case, CWCConfig, RiskConfig, SweepGrid, run_case, run_cwc, run_risk, run_sweep
+    from railwind.analysis import (
+        Case,
+        CWCConfig,
+        RiskConfig,
+        SweepGrid,
+        run_case,
+        run_cwc,
+        run_risk,
+        run_sweep,
+    )
 
     calls = [
         (run_case, (Case(),), "rrd_pth", "rrd_path"),
@@ -92,8 +107,11 @@ def test_analyzer_functions_reject_unknown_keywords(tmp_path):
         (run_risk, (RiskConfig(), tmp_path), "progres", "progress"),
     ]
     for fn, args, typo, closest in calls:
-        with pytest.raises(TypeError, match=rf"{fn.__name__}\(\) got an unexpected keyword argument '{typo}'; "
-                                            rf"did you mean '{closest}'"):  # fmt: skip
+        with pytest.raises(
+            TypeError,
+            match=rf"{fn.__name__}\(\) got an unexpected keyword argument '{typo}'; "
+            rf"did you mean '{closest}'",
+        ):
             fn(*args, **{typo: 1})
     assert not any(tmp_path.iterdir())  # nothing ran
 
@@ -101,7 +119,9 @@ def test_analyzer_functions_reject_unknown_keywords(tmp_path):
 def test_bad_values_stay_parameter_errors():
     with pytest.raises(ParameterError, match=r"wind_ramp_s=-1(\.0)? is outside the allowed range"):
         railwind.simulate(wind_ramp_s=-1.0)
-    with pytest.raises(ParameterError, match=r"radius_m=50(\.0)? is outside the allowed range \[100, inf\] m"):
+    with pytest.raises(
+        ParameterError, match=r"radius_m=50(\.0)? is outside the allowed range \[100, inf\] m"
+    ):
         RunOptions(radius_m=50.0)
     assert math.isinf(RunOptions(radius_m=math.inf).radius_m)
 
@@ -125,8 +145,9 @@ def test_settled_value_is_the_quasi_static_equilibrium():
     from railwind.physics.params import preset, switch_preset
     from railwind.physics.simulator import Simulator, WindInput, flat_profile
 
-    kw = dict(wind_speed_ms=17.2, wind_angle_deg=60.0, turbulence=False, irregularities="none",
-              eval_length_m=300.0)  # fmt: skip
+    kw = dict(
+        wind_speed_ms=17.2, wind_angle_deg=60.0, turbulence=False, irregularities="none", eval_length_m=300.0
+    )
     s = railwind.simulate(100.0, **kw).summary
     p, sw = preset("appendix2"), switch_preset("physical")
     sim = Simulator(p, sw, sw.default_dt_s, flat_profile(), load_aero_table("sin2"))
@@ -170,8 +191,20 @@ def test_cli_set_and_flags_reach_simulate(monkeypatch):
         raise ParameterError("stop here")
 
     monkeypatch.setattr(simulation, "simulate", fake)
-    res = CliRunner().invoke(cli.app, ["simulate", "--speed-kmh", "90", "--set", "wind_ramp_s=4",
-                                       "--no-turbulence", "--set", "creep=linear"])  # fmt: skip
+    res = CliRunner().invoke(
+        cli.app,
+        [
+            "simulate",
+            "--speed-kmh",
+            "90",
+            "--set",
+            "wind_ramp_s=4",
+            "--no-turbulence",
+            "--set",
+            "creep=linear",
+        ],
+    )
     assert res.exit_code == 2 and "stop here" in res.output
-    assert seen == dict(speed_kmh=90.0, wind_ramp_s=4.0, turbulence=False, creep="linear",
-                        on_divergence="report")  # fmt: skip
+    assert seen == dict(
+        speed_kmh=90.0, wind_ramp_s=4.0, turbulence=False, creep="linear", on_divergence="report"
+    )

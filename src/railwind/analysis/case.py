@@ -45,11 +45,13 @@ WIND_PROFILES = ("standard", "slow_ramp", "gust")
 #: Leading table columns, in this order (the grid fields of the issue).
 GRID_COLUMNS = ("speed_kmh", "wind_angle_deg", "wind_speed_ms", "irregularities", "creep", "seed",
                 "wind_to")  # fmt: skip
-#: Then the verdict and the three headline maxima with the wheel and time of each.
+#: Then the verdict and the three headline indices: the maximum with its wheel and time, and
+#: beside it the settled value (mean over the end of the window) with its wheel.
 HEADLINE_COLUMNS = ("outcome", "safe") + tuple(
-    f"{k}{suffix}" for k in ("max_derailment_quotient", "max_offload_factor", "max_overturn_factor")
-    for suffix in ("", "_wheel", "_time_s")
-)  # fmt: skip
+    col
+    for k in ("derailment_quotient", "offload_factor", "overturn_factor")
+    for col in (f"max_{k}", f"max_{k}_wheel", f"max_{k}_time_s", f"settled_{k}", f"settled_{k}_wheel")
+)
 
 
 @dataclass(frozen=True)

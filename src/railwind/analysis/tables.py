@@ -94,12 +94,20 @@ def write_toml(data: dict[str, Any], path: str | os.PathLike, header: str = "") 
     atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
 
 
+def _max_of(group, column: str) -> float:
+    # tables stored before the settled values existed have no such column
+    return group[column].max() if column in group else math.nan
+
+
 def sweep_summary(table, limit_set: str = "paper"):
     """One line per curve of the figures: (irregularities, creep, U, direction, angle).
 
     Columns: ``cases``, ``passed`` (cases passing ``limit_set``), ``errors`` (cases that could
     not be simulated, outcome ``error``), the maxima of Q/P, offload and |D| over the speeds, and
-    ``first_unsafe_kmh`` (lowest simulated speed failing the limit set).
+    ``first_unsafe_kmh`` (lowest simulated speed failing the limit set). Beside the maxima of
+    offload and D, ``settled_offload`` and ``settled_D``: the largest settled value (the mean
+    over the end of the window) over the speeds, which under steady wind leaves out the
+    response to the wind ramp that the maxima include.
     """
     import pandas as pd
 
@@ -117,7 +125,9 @@ def sweep_summary(table, limit_set: str = "paper"):
             "errors": int(err.sum()),
             "max_qp": g["max_derailment_quotient"].max(),
             "max_offload": g["max_offload_factor"].max(),
+            "settled_offload": _max_of(g, "settled_offload_factor"),
             "max_D": g["max_overturn_factor"].max(),
+            "settled_D": _max_of(g, "settled_overturn_factor"),
             "first_unsafe_kmh": float(fails.min()) if len(fails) else math.nan,
         })  # fmt: skip
     return pd.DataFrame(out)
@@ -127,7 +137,8 @@ SUMMARY_HEADERS = {
     "irregularities": "irregularities", "creep": "creep", "wind_speed_ms": "U [m/s]",
     "wind_to": "wind_to", "wind_angle_deg": "angle [deg]", "cases": "cases", "passed": "passed",
     "errors": "errors",
-    "max_qp": "max Q/P", "max_offload": "max dP/Ps", "max_D": "max D",
+    "max_qp": "max Q/P", "max_offload": "max dP/Ps", "settled_offload": "settled dP/Ps",
+    "max_D": "max D", "settled_D": "settled D",
     "first_unsafe_kmh": "first unsafe [km/h]",
 }  # fmt: skip
 
