@@ -28,7 +28,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from railwind.errors import ParameterError, check_choice, check_range, unexpected_keyword
+from railwind.errors import ParameterError, check_choice, check_range, unexpected_keyword_error
 
 #: ORE B176 irregularity levels (spec §6); the same tuple as physics.irregularities.LEVELS.
 IRREGULARITY_LEVELS = ("none", "low", "high")
@@ -224,7 +224,7 @@ class RunOptions:
         names = {f.name for f in fields(self)}
         for k in changes:
             if k not in names:
-                raise unexpected_keyword(f"{type(self).__name__}.replace", k, names)
+                raise unexpected_keyword_error(k, names, f"{type(self).__name__}.replace")
         return type(self)(**{**self.to_dict(), **changes})
 
     def key_dict(self) -> dict[str, Any]:
@@ -242,7 +242,7 @@ def spec(name: str) -> OptionSpec:
     try:
         return _SPECS[name]
     except KeyError:
-        raise unexpected_keyword("RunOptions", name, _SPECS) from None
+        raise unexpected_keyword_error(name, _SPECS, "RunOptions") from None
 
 
 def option_names() -> tuple[str, ...]:
@@ -352,7 +352,7 @@ def build(
     merged = {**base, **(overrides or {})}
     for k in merged:
         if k not in _SPECS:
-            raise unexpected_keyword(where, k, [*_SPECS, *also_valid])
+            raise unexpected_keyword_error(k, [*_SPECS, *also_valid], where)
     return RunOptions(**merged)
 
 
