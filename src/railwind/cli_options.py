@@ -51,6 +51,31 @@ def _annotation(name: str, help: str) -> Any:
     return Annotated[typ | None, typer.Option(decl, help=help)]
 
 
+def add_parameters(
+    params: list[inspect.Parameter], collect: Callable[[dict[str, Any]], Any], dest: str
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator: add keyword ``params`` (typer ``Annotated`` options) to a command, and pass
+    ``collect({name: value})`` of them to its parameter ``dest`` instead.
+
+    The command keeps its own parameters (first) and docstring; decorators stack.
+    """
+    names = [p.name for p in params]
+
+    def decorate(fn: Callable[..., Any]) -> Callable[..., Any]:
+        sig = inspect.signature(fn, eval_str=True)
+        own = [p for p in sig.parameters.values() if p.name != dest]
+
+        @functools.wraps(fn)
+        def command(*args: Any, **kwargs: Any) -> Any:
+            taken = {n: kwargs.pop(n, None) for n in names}
+            return fn(*args, **kwargs, **{dest: collect(taken)})
+
+        command.__signature__ = sig.replace(parameters=own + params)  # type: ignore[attr-defined]
+        return command
+
+    return decorate
+
+
 def add_run_options(
     names: Iterable[str] | None = None,
     *,
@@ -84,35 +109,24 @@ def add_run_options(
     for n in chosen:
         spec(n)  # an unknown name fails here, at import, not when the command runs
     helps = help_overrides or {}
+    kw = inspect.Parameter.KEYWORD_ONLY
+    params = [
+        inspect.Parameter(n, kw, default=None, annotation=_annotation(n, helps.get(n) or help_text(n)))
+        for n in chosen
+    ]
+    if with_set:
+        params.append(set_option())
 
-    def decorate(fn: Callable[..., Any]) -> Callable[..., Any]:
-        sig = inspect.signature(fn, eval_str=True)
-        own = [p for p in sig.parameters.values() if p.name != dest]
-        kw = inspect.Parameter.KEYWORD_ONLY
-        extra = [
-            inspect.Parameter(n, kw, default=None, annotation=_annotation(n, helps.get(n) or help_text(n)))
-            for n in chosen
-        ]
-        if with_set:
-            extra.append(set_option())
+    def collect(taken: dict[str, Any]) -> dict[str, Any]:
+        try:
+            given = parse_assignments(taken.pop("set_", None) or [])
+        except (ParameterError, TypeError) as exc:  # a bad value or an unknown key
+            typer.echo(f"error: --set: {exc}", err=True)
+            raise typer.Exit(code=2) from None
+        given.update({n: v for n, v in taken.items() if v is not None})
+        return given
 
-        @functools.wraps(fn)
-        def command(*args: Any, **kwargs: Any) -> Any:
-            try:
-                given = parse_assignments(kwargs.pop("set_", None) or [])
-            except (ParameterError, TypeError) as exc:  # a bad value or an unknown key
-                typer.echo(f"error: --set: {exc}", err=True)
-                raise typer.Exit(code=2) from None
-            for n in chosen:
-                value = kwargs.pop(n, None)
-                if value is not None:
-                    given[n] = value
-            return fn(*args, **kwargs, **{dest: given})
-
-        command.__signature__ = sig.replace(parameters=own + extra)  # type: ignore[attr-defined]
-        return command
-
-    return decorate
+    return add_parameters(params, collect, dest)
 
 
 def set_option() -> inspect.Parameter:
@@ -122,4 +136,4 @@ def set_option() -> inspect.Parameter:
     return inspect.Parameter("set_", inspect.Parameter.KEYWORD_ONLY, default=None, annotation=annotation)
 
 
-__all__ = ["add_run_options", "flag_name", "help_text", "set_option"]
+__all__ = ["add_parameters", "add_run_options", "flag_name", "help_text", "set_option"]

@@ -11,14 +11,16 @@ error naming the field and the allowed values, exit status 2, before any case ru
 
 from __future__ import annotations
 
+import inspect
 import shlex
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from railwind.cli_options import add_run_options, help_text
+from railwind.cli_options import add_parameters, add_run_options, help_text
 from railwind.options import passthrough_fields
 
 # The pass-through options of every study (radius, cant, dt, preset, ...) are generated from
@@ -29,25 +31,48 @@ from railwind.options import passthrough_fields
 CWC_HELP = {"eval_length_m": help_text("eval_length_m", show_default=False) + " Default: 500."}
 
 # ---------------------------------------------------------------------------------------------
-# Shared options (engine, output)
+# Shared flags (config, output, engine)
 # ---------------------------------------------------------------------------------------------
 
-Config = Annotated[
-    Path | None, typer.Option("--config", help="TOML file with the study's fields (flags override).")
-]
-Workers = Annotated[
-    int | None, typer.Option("--workers", help="Local worker processes (default: all cores; 1 = serial).")
-]
-Scheduler = Annotated[
-    str | None, typer.Option("--scheduler", help="Dask scheduler address, tcp://host:port.")
-]
-DaskLocal = Annotated[
-    int | None, typer.Option("--dask-local", help="Start a Dask LocalCluster with N workers.")
-]
-Plots = Annotated[bool, typer.Option("--plots/--no-plots", help="Write the PNG figures.")]
-ShowProgress = Annotated[
-    bool, typer.Option("--progress/--no-progress", help="Progress bar (plain lines without a TTY).")
-]
+@dataclass(frozen=True)
+class Study:
+    """The flags every study shares: config file, output folder, engine, figures, progress."""
+
+    config: Path | None
+    out: Path
+    workers: int | None
+    scheduler: str | None
+    dask_local: int | None
+    plots: bool
+    progress: bool
+
+    def run(self, cls: type, overrides: dict[str, Any], run: Any, **run_kwargs: Any) -> tuple[Any, Any, str]:
+        """Build the study's config (``--config`` file, then the flags), then run it on the
+        engine the flags ask for; returns (config, result, engine description)."""
+        cfg = _build(cls, self.config, overrides)
+        with _engine(self.workers, self.scheduler, self.dask_local) as eng:
+            _write_command(self.out)
+            res = run(cfg, self.out, engine=eng, progress=self.progress, plots=self.plots, **run_kwargs)
+            return cfg, res, eng.describe()
+
+
+def study_options(out_default: str, out_help: str = "Output folder (resumable).") -> Any:
+    """Decorator: add the shared flags to a study command, which receives them as ``study``."""
+    kw = inspect.Parameter.KEYWORD_ONLY
+    flags = {
+        "config": (None, Path | None, ("--config",), "TOML file with the study's fields (flags override)."),
+        "out": (Path(out_default), Path, ("--out",), out_help),
+        "workers": (None, int | None, ("--workers",), "Local worker processes (default: all cores)."),
+        "scheduler": (None, str | None, ("--scheduler",), "Dask scheduler address, tcp://host:port."),
+        "dask_local": (None, int | None, ("--dask-local",), "Start a Dask LocalCluster with N workers."),
+        "plots": (True, bool, ("--plots/--no-plots",), "Write the PNG figures."),
+        "progress": (True, bool, ("--progress/--no-progress",), "Progress bar (plain lines without a TTY)."),
+    }
+    params = [
+        inspect.Parameter(name, kw, default=d, annotation=Annotated[t, typer.Option(*decl, help=h)])
+        for name, (d, t, decl, h) in flags.items()
+    ]
+    return add_parameters(params, lambda taken: Study(**taken), "study")
 
 
 def _fail(message: str, code: int = 2) -> None:
@@ -111,7 +136,9 @@ def _guard(fn):
 
 
 @add_run_options(passthrough_fields())
+@study_options("out/sweep", "Output folder (resumes what is already there).")
 def sweep(
+    study: Study,
     run_options: dict,
     speeds_kmh: Annotated[
         str | None, typer.Option(help="Speeds [km/h]: 60,80,100 or 60:300:20 (default: the paper's).")
@@ -135,19 +162,10 @@ def sweep(
     limit_set: Annotated[
         str | None, typer.Option(help="Verdict of the summary: paper | en14363 | en14067 | jnr.")
     ] = None,
-    config: Config = None,
-    out: Annotated[Path, typer.Option(help="Output folder (resumes what is already there).")] = Path(
-        "out/sweep"
-    ),
-    workers: Workers = None,
-    scheduler: Scheduler = None,
-    dask_local: DaskLocal = None,
     rrd_dir: Annotated[
         Path | None, typer.Option(help="Record each computed case to a rerun .rrd file here.")
     ] = None,
     rrd_unsafe_only: Annotated[bool, typer.Option(help="Record only the unsafe cases.")] = False,
-    plots: Plots = True,
-    progress: ShowProgress = True,
 ) -> None:
     """Run the classic derailment sweep (the paper's Figures 10-14) in parallel, resumably."""
 
@@ -156,19 +174,18 @@ def sweep(
         from railwind.analysis.sweep import check_recording_available, run_sweep
         from railwind.analysis.tables import SUMMARY_HEADERS, print_frame
 
-        grid = _build(SweepGrid, config, dict(
-            speeds_kmh=_floats("speeds_kmh", speeds_kmh), angles_deg=_floats("angles_deg", angles_deg),
-            wind_speed_ms=_floats("wind_speed_ms", wind_speed_ms),
-            irregularities=_strs(irregularities), creep=_strs(creep), seeds=_ints("seeds", seeds),
-            wind_to=_ints("wind_to", wind_to), limit_set=limit_set, **run_options,
-        ))  # fmt: skip
         if rrd_dir is not None:
             check_recording_available()
-        with _engine(workers, scheduler, dask_local) as eng:
-            _write_command(out)
-            res = run_sweep(grid, out, engine=eng, rrd_dir=rrd_dir, rrd_unsafe_only=rrd_unsafe_only,
-                            progress=progress, plots=plots)  # fmt: skip
-            engine_name = eng.describe()
+        axes = dict(
+            speeds_kmh=_floats("speeds_kmh", speeds_kmh), angles_deg=_floats("angles_deg", angles_deg),
+            wind_speed_ms=_floats("wind_speed_ms", wind_speed_ms), irregularities=_strs(irregularities),
+            creep=_strs(creep), seeds=_ints("seeds", seeds), wind_to=_ints("wind_to", wind_to),
+        )
+        grid, res, engine_name = study.run(
+            SweepGrid, {**axes, "limit_set": limit_set, **run_options}, run_sweep, rrd_dir=rrd_dir,
+            rrd_unsafe_only=rrd_unsafe_only,
+        )
+        out = study.out
         print_frame(res.summary, f"railwind sweep: verdict of limit set {grid.limit_set!r}, "
                                  "maxima over speed per curve", headers=SUMMARY_HEADERS)  # fmt: skip
         typer.echo(
@@ -176,7 +193,7 @@ def sweep(
             f"{res.wall_s:.1f} s ({res.cases_per_s:.2f} cases/s) on {engine_name}"
         )
         typer.echo(f"table: {out / 'sweep.parquet'} and .csv"
-                   + (f"; figures: {out / 'figures'}" if plots else ""))  # fmt: skip
+                   + (f"; figures: {out / 'figures'}" if study.plots else ""))  # fmt: skip
         errors = res.table[res.table["outcome"] == "error"]
         if len(errors):
             typer.echo(f"warning: {len(errors)} case(s) could not be simulated (outcome 'error', "
@@ -192,7 +209,9 @@ def sweep(
 
 
 @add_run_options(passthrough_fields(), exclude=("turbulence",), help_overrides=CWC_HELP)
+@study_options("out/cwc")
 def cwc(
+    study: Study,
     run_options: dict,
     speeds_kmh: Annotated[
         str | None, typer.Option(help="Vehicle speeds [km/h] (default 60:300:40).")
@@ -217,13 +236,6 @@ def cwc(
     gust_time_constant_s: Annotated[
         float | None, typer.Option(help="Gust time constant [s] (default: T_u).")
     ] = None,
-    config: Config = None,
-    out: Annotated[Path, typer.Option(help="Output folder (resumable).")] = Path("out/cwc"),
-    workers: Workers = None,
-    scheduler: Scheduler = None,
-    dask_local: DaskLocal = None,
-    plots: Plots = True,
-    progress: ShowProgress = True,
 ) -> None:
     """Characteristic wind curves: critical mean wind speed per vehicle speed and angle."""
 
@@ -231,16 +243,14 @@ def cwc(
         from railwind.analysis.cwc import CWCConfig, run_cwc
         from railwind.analysis.tables import print_frame
 
-        cfg = _build(CWCConfig, config, dict(
+        cfg, res, _ = study.run(CWCConfig, dict(
             speeds_kmh=_floats("speeds_kmh", speeds_kmh), angles_deg=_floats("angles_deg", angles_deg),
             scenario=scenario, criterion=criterion, wind_to=_ints("wind_to", wind_to),
             irregularities=irregularities, creep=creep, seeds=_ints("seeds", seeds),
             u_max_ms=u_max_ms, tol_ms=tol_ms, ramp_s=ramp_s, gust_peak_factor=gust_peak_factor,
             gust_time_constant_s=gust_time_constant_s, **run_options,
-        ))  # fmt: skip
-        with _engine(workers, scheduler, dask_local) as eng:
-            _write_command(out)
-            res = run_cwc(cfg, out, engine=eng, progress=progress, plots=plots)
+        ), run_cwc)  # fmt: skip
+        out = study.out
         cols = ["speed_kmh", "wind_angle_deg", "u_crit_ms", "worse_wind_to", "status"]
         print_frame(res.summary[cols], f"railwind cwc: {cfg.scenario} wind, criterion {cfg.criterion}",
                     float_fmt="{:.2f}")  # fmt: skip
@@ -257,7 +267,9 @@ def cwc(
 
 
 @add_run_options(passthrough_fields())
+@study_options("out/risk")
 def risk(
+    study: Study,
     run_options: dict,
     speed_kmh: Annotated[float | None, typer.Option(help="Vehicle speed [km/h] (120).")] = None,
     wind_speed_ms: Annotated[float | None, typer.Option(help="Mean wind speed U [m/s] (10).")] = None,
@@ -269,13 +281,6 @@ def risk(
         int | None, typer.Option("--n-samples", "-n", help="Number of seeds N (100).")
     ] = None,
     base_seed: Annotated[int | None, typer.Option(help="Root seed of the sample seeds (0).")] = None,
-    config: Config = None,
-    out: Annotated[Path, typer.Option(help="Output folder (resumable).")] = Path("out/risk"),
-    workers: Workers = None,
-    scheduler: Scheduler = None,
-    dask_local: DaskLocal = None,
-    plots: Plots = True,
-    progress: ShowProgress = True,
 ) -> None:
     """Monte Carlo exceedance probabilities at an operating point (Wilson 95 % intervals)."""
 
@@ -283,20 +288,17 @@ def risk(
         from railwind.analysis.risk import RiskConfig, run_risk
         from railwind.analysis.tables import print_frame
 
-        cfg = _build(RiskConfig, config, dict(
+        cfg, res, _ = study.run(RiskConfig, dict(
             speed_kmh=speed_kmh, wind_speed_ms=wind_speed_ms, wind_angle_deg=wind_angle_deg,
             irregularities=irregularities, creep=creep, wind_to=_ints("wind_to", wind_to),
             n_samples=n_samples, base_seed=base_seed, **run_options,
-        ))  # fmt: skip
-        with _engine(workers, scheduler, dask_local) as eng:
-            _write_command(out)
-            res = run_risk(cfg, out, engine=eng, progress=progress, plots=plots)
+        ), run_risk)  # fmt: skip
         e = res.estimates
         shown = e[e["wind_to"] == "worse"][["quantity", "k", "n", "p", "lo", "hi", "worse_wind_to",
                                             "errors"]]  # fmt: skip
         print_frame(shown, f"railwind risk: P(exceedance), worse of wind_to {list(cfg.wind_to)}")
         typer.echo(f"{len(res.samples)} runs ({res.n_computed} computed) in {res.wall_s:.1f} s; "
-                   f"estimates: {out / 'risk.csv'}")  # fmt: skip
+                   f"estimates: {study.out / 'risk.csv'}")  # fmt: skip
 
     _guard(work)
 
