@@ -6,8 +6,12 @@ Every error that comes from user input names the parameter, its value and what i
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable, Mapping
-from typing import Any
+import functools
+import inspect
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 class ParameterError(ValueError):
@@ -33,6 +37,25 @@ def check_keywords(kwargs: Mapping[str, Any], valid: Iterable[str], where: str) 
     for name in kwargs:
         if name not in valid:
             raise unexpected_keyword_error(name, valid, where)
+
+
+def strict_keywords(fn: F) -> F:
+    """Make an unknown keyword argument of ``fn`` a ``TypeError`` that names the closest valid one.
+
+    Python raises the ``TypeError`` itself but suggests nothing (before 3.12); the wrapper checks
+    the keywords against ``fn``'s signature first and leaves everything else to the call.
+    """
+    sig = inspect.signature(fn)
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values()):
+        raise TypeError(f"strict_keywords: {fn.__qualname__} takes **kwargs; check them itself")
+    names = [n for n, p in sig.parameters.items() if p.kind is not inspect.Parameter.POSITIONAL_ONLY]
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        check_keywords(kwargs, names, fn.__name__)
+        return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 def check_range(
