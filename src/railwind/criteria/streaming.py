@@ -33,9 +33,16 @@ from railwind.criteria.windows import JNR_WINDOW_S, samples_needed, window_sampl
 from railwind.physics.equations import W_P, W_Q
 
 __all__ = [
-    "I_QP_MA", "I_QP_INST", "I_OFFLOAD", "I_OVERTURN", "I_LIFTED", "I_N", "N_OUT",
-    "IndexStream", "chunk_indices",
-]  # fmt: skip
+    "I_QP_MA",
+    "I_QP_INST",
+    "I_OFFLOAD",
+    "I_OVERTURN",
+    "I_LIFTED",
+    "I_N",
+    "N_OUT",
+    "IndexStream",
+    "chunk_indices",
+]
 
 # Output slots of :func:`chunk_indices`.
 I_QP_MA, I_QP_INST, I_OFFLOAD, I_OVERTURN, I_LIFTED, I_N = 0, 1, 2, 3, 4, 5
