@@ -21,6 +21,7 @@ from typing import Annotated, Any
 import typer
 
 from railwind.cli_options import add_parameters, add_run_options, help_text
+from railwind.criteria import LIMIT_SETS
 from railwind.options import passthrough_fields
 
 # The pass-through options of every study (radius, cant, dt, preset, ...) are generated from
@@ -29,6 +30,8 @@ from railwind.options import passthrough_fields
 
 #: cwc's default statistics window differs from simulate's.
 CWC_HELP = {"eval_length_m": help_text("eval_length_m", show_default=False) + " Default: 500."}
+#: The registered limit sets, for the help of --limit-set and --criterion.
+_LIMIT_SET_NAMES = " | ".join(LIMIT_SETS)
 
 # ---------------------------------------------------------------------------------------------
 # Shared flags (config, output, engine)
@@ -160,7 +163,7 @@ def sweep(
         str | None, typer.Option(help="Wind direction(s): 1 (towards the outer rail), -1, or 1,-1.")
     ] = None,
     limit_set: Annotated[
-        str | None, typer.Option(help="Verdict of the summary: paper | en14363 | en14067 | jnr.")
+        str | None, typer.Option(help=f"Verdict of the summary: {_LIMIT_SET_NAMES}.")
     ] = None,
     rrd_dir: Annotated[
         Path | None, typer.Option(help="Record each computed case to a rerun .rrd file here.")
@@ -221,7 +224,7 @@ def cwc(
         str | None, typer.Option(help="steady (5 s ramp) | step (1.5 s ramp) | turbulent | gust.")
     ] = None,
     criterion: Annotated[
-        str | None, typer.Option(help="Limit set: en14067 (default) | paper | en14363 | jnr.")
+        str | None, typer.Option(help=f"Limit set (default en14067): {_LIMIT_SET_NAMES}.")
     ] = None,
     wind_to: Annotated[str | None, typer.Option(help="Directions (default 1,-1; worse reported).")] = None,
     irregularities: Annotated[str | None, typer.Option(help="none (default) | low | high.")] = None,
