@@ -25,7 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from railwind.criteria import LIMIT
-from railwind.envs.config import Field, choice, number, resolve_config
+from railwind.envs.config import Field, choice, number, positive, resolve_config
 from railwind.envs.speed_advisory import SpeedAdvisoryEnv
 from railwind.errors import ParameterError, check_keywords
 
@@ -45,32 +45,35 @@ ADVERSARY_REWARD_TERMS: tuple[str, ...] = ("reward_index_growth", "reward_outcom
 _HARMFUL = frozenset({"derailed", "overturned", "hard_limit", "violation"})
 
 
+#: The adversary's own settings (module-level data).
+GAME_FIELDS: dict[str, Field] = {
+    "gust_max_ms": Field(15.0, number(0.0, 60.0, unit="m/s"), "largest gust speed [m/s]"),
+    "gust_rate_max_ms2": Field(
+        10.0,
+        positive(1e4, unit="m/s^2"),
+        "largest change of the gust speed per second [m/s per s]",
+    ),
+    "gust_direction_max_deg": Field(
+        90.0,
+        number(0.0, 180.0, unit="deg"),
+        "largest gust direction offset from the mean wind [deg]",
+    ),
+    "gust_budget_ms_s": Field(
+        150.0,
+        number(0.0, 1e6, unit="m"),
+        "total gust 'impulse' integral of g dt per episode [m/s s]",
+    ),
+    "reward_outcome_bonus": Field(
+        1.0, number(0.0, 1e6), "adversary reward when the train derails/overturns/breaches"
+    ),
+}
+
+
 def _game_fields() -> dict[str, Field]:
-    F = Field
-    return {
-        "gust_max_ms": F(15.0, number(0.0, 60.0, unit="m/s"), "largest gust speed [m/s]"),
-        "gust_rate_max_ms2": F(
-            10.0,
-            number(0.0, 1e4, low_inclusive=False, unit="m/s^2"),
-            "largest change of the gust speed per second [m/s per s]",
-        ),
-        "gust_direction_max_deg": F(
-            90.0,
-            number(0.0, 180.0, unit="deg"),
-            "largest gust direction offset from the mean wind [deg]",
-        ),
-        "gust_budget_ms_s": F(
-            150.0,
-            number(0.0, 1e6, unit="m"),
-            "total gust 'impulse' integral of g dt per episode [m/s s]",
-        ),
-        "reward_outcome_bonus": F(
-            1.0, number(0.0, 1e6), "adversary reward when the train derails/overturns/breaches"
-        ),
-    }
+    """A copy of :data:`GAME_FIELDS`."""
+    return dict(GAME_FIELDS)
 
 
-GAME_FIELDS = _game_fields()
 ENV_FIELDS: dict[str, Field] = {
     **GAME_FIELDS,
     "speed_advisory": Field({}, lambda k, v: _dict(k, v), "config of the train's environment"),

@@ -22,6 +22,7 @@ __all__ = [
     "resolve_config",
     "unknown_key_error",
     "number",
+    "positive",
     "integer",
     "boolean",
     "choice",
@@ -146,6 +147,11 @@ def number(
         return v
 
     return check
+
+
+def positive(high: float | None = None, *, unit: str = "") -> Check:
+    """A finite float in (0, high]: :func:`number` with an open low end at 0."""
+    return number(0.0, high, low_inclusive=False, unit=unit)
 
 
 def integer(low: int | None = None, high: int | None = None) -> Check:

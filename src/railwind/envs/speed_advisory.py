@@ -24,6 +24,7 @@ from railwind.envs.config import (
     number_list,
     number_or_range,
     optional,
+    positive,
     resolve_config,
     unknown_key_error,
 )
@@ -90,19 +91,15 @@ FIELDS: dict[str, Field] = {
     "route": Field("default", lambda k, v: v, "built-in route name, .toml path, dict or Route"),
     "control_dt_s": Field(
         0.1,
-        number(0.0, 10.0, low_inclusive=False, unit="s"),
+        positive(10.0, unit="s"),
         "control interval [s]; integer multiple of physics_dt_s",
     ),
     "physics_dt_s": Field(
         5e-4,
-        number(0.0, 0.01, low_inclusive=False, unit="s"),
+        positive(0.01, unit="s"),
         "RK4 step [s] (spec §14.1: 5e-4 s with the Hertz-like contact)",
     ),
-    "time_limit_s": Field(
-        600.0,
-        number(0.0, 36000.0, low_inclusive=False, unit="s"),
-        "episode time limit [s] (truncation)",
-    ),
+    "time_limit_s": Field(600.0, positive(36000.0, unit="s"), "episode time limit [s] (truncation)"),
     # train
     "initial_speed_kmh": Field(
         80.0,
@@ -112,16 +109,8 @@ FIELDS: dict[str, Field] = {
     "max_speed_kmh": Field(
         160.0, number(10.0, 400.0, unit="km/h"), "speed cap [km/h] (traction cuts out above)"
     ),
-    "max_traction_ms2": Field(
-        0.3,
-        number(0.0, 5.0, low_inclusive=False, unit="m/s^2"),
-        "acceleration at action +1 [m/s^2]",
-    ),
-    "max_braking_ms2": Field(
-        0.6,
-        number(0.0, 5.0, low_inclusive=False, unit="m/s^2"),
-        "deceleration at action -1 [m/s^2]",
-    ),
+    "max_traction_ms2": Field(0.3, positive(5.0, unit="m/s^2"), "acceleration at action +1 [m/s^2]"),
+    "max_braking_ms2": Field(0.6, positive(5.0, unit="m/s^2"), "deceleration at action -1 [m/s^2]"),
     "preset": Field("appendix2", choice(*PRESETS), "vehicle parameter preset"),
     "switches": Field("physical", choice(*SWITCH_PRESETS), "model switch set (spec §0)"),
     "creep": Field(None, optional(choice(*CREEP_MODELS)), "override of the creep law"),
@@ -138,9 +127,7 @@ FIELDS: dict[str, Field] = {
         optional(number_or_range(0.0, 60.0, unit="m/s")),
         "mean wind [m/s]; None: Weibull; [low, high]: uniform",
     ),
-    "wind_weibull_scale_ms": Field(
-        8.0, number(0.0, 40.0, low_inclusive=False, unit="m/s"), "Weibull scale c [m/s]"
-    ),
+    "wind_weibull_scale_ms": Field(8.0, positive(40.0, unit="m/s"), "Weibull scale c [m/s]"),
     "wind_weibull_shape": Field(2.0, number(0.5, 10.0), "Weibull shape k"),
     "wind_speed_max_ms": Field(30.0, number(0.0, 60.0, unit="m/s"), "clip of drawn speeds"),
     "wind_direction_deg": Field(
@@ -168,11 +155,11 @@ FIELDS: dict[str, Field] = {
     ),
     # cost and termination
     "cost_mode": Field("indicator", choice("indicator", "margin"), "per-criterion cost"),
-    "cost_limit": Field(LIMIT, number(0.0, 2.0, low_inclusive=False), "limit of all 3 indices"),
+    "cost_limit": Field(LIMIT, positive(2.0), "limit of all 3 indices"),
     "terminate_on_violation": Field(False, boolean(), "end at the first index >= cost_limit"),
     "terminate_derailment_quotient": Field(
         1.2,
-        optional(number(0.0, 10.0, low_inclusive=False)),
+        optional(positive(10.0)),
         "hard limit on the 0.05 s Q/P; None: off",
     ),
     "terminate_on_wheel_lift": Field(False, boolean(), "hard limit: any wheel below 0.05 P_s"),
