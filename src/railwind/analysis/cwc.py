@@ -65,11 +65,10 @@ from typing import Any, ClassVar
 
 from railwind.analysis._config import SimOptions, option_tuple
 from railwind.analysis.case import Case
-from railwind.analysis.engine import Engine, make_engine
+from railwind.analysis.engine import Engine
 from railwind.analysis.progress import Progress
-from railwind.analysis.runner import execute
-from railwind.analysis.store import ResultStore
-from railwind.analysis.tables import tidy_frame, write_table, write_toml
+from railwind.analysis.runner import execute, open_study
+from railwind.analysis.tables import tidy_frame, write_table
 from railwind.errors import ParameterError, check_choice, check_range, strict_keywords
 from railwind.options import check_option, spec
 
@@ -258,91 +257,101 @@ def run_cwc(
     -------
     CWCResult
     """
+    t0 = time.perf_counter()
+    grid = itertools.product(config.speeds_kmh, config.angles_deg, config.wind_to, config.seeds)
+    chains = [_Chain(v, a, wt, s) for v, a, wt, s in grid]
+    where = dict(engine=engine, workers=workers, scheduler=scheduler, dask_local=dask_local)
+    with open_study(out, config, "cwc.toml", "railwind cwc configuration", **where) as (eng, store, out_p):
+        n_rounds = 2 + max(0, math.ceil(math.log2(config.u_max_ms / config.tol_ms)))
+        bar = Progress(len(chains) * n_rounds, 0, desc="cwc", enabled=progress)
+        before, computed, n_eval = store.keys(), set(), 0
+        try:
+            while asks := _next_asks(chains, config):
+                cases = [config.case(c.speed_kmh, c.angle_deg, c.wind_to, c.seed, U) for c, U in asks]
+                uniq = list({k.key(): k for k in cases}.values())
+                computed |= {k.key() for k in uniq} - before
+                records = dict(zip([k.key() for k in uniq], execute(uniq, store, eng), strict=True))
+                n_eval += len(asks)
+                bar.update(len(asks))
+                results: dict[int, list[tuple[float, bool | None, float | None]]] = {}
+                for (c, U), case in zip(asks, cases, strict=True):
+                    verdict = _verdict(records[case.key()], config.criterion)
+                    results.setdefault(id(c), []).append((U, *verdict))
+                    c.evals += 1
+                for c in chains:
+                    if id(c) in results:
+                        _advance(c, results[id(c)], config)
+                bar.set_total(bar.done + _rounds_left(chains, config))
+        finally:
+            bar.close()
+    return _cwc_result(config, chains, out_p, n_eval, len(computed), time.perf_counter() - t0, plots)
+
+
+def _next_asks(chains: list[_Chain], config: CWCConfig) -> list[tuple[_Chain, float]]:
+    """The next wind speeds of every unfinished chain: both bracket ends, then midpoints."""
+    asks: list[tuple[_Chain, float]] = []
+    for c in chains:
+        if c.status == "start":
+            asks += [(c, 0.0), (c, config.u_max_ms)]
+        elif c.status == "bisect":
+            asks.append((c, 0.5 * (c.lo + c.hi)))
+    return asks
+
+
+def _advance(c: _Chain, res: list[tuple[float, bool | None, float | None]], config: CWCConfig) -> None:
+    """Update chain ``c`` with the verdicts ``(U, exceeded, value)`` of its last round."""
+    if any(bad is None for _, bad, _ in res):
+        c.status = "error"  # the model failed at this point: the chain stops here
+        return
+    if c.status == "start":
+        (_, calm_bad, calm_v), (_, max_bad, max_v) = res
+        if calm_bad:
+            c.status, c.lo, c.hi, c.value_hi = "unsafe_without_wind", 0.0, 0.0, calm_v
+        elif not max_bad:
+            c.status, c.lo, c.value_lo = "safe_at_u_max", config.u_max_ms, max_v
+        else:
+            c.lo, c.hi, c.value_lo, c.value_hi = 0.0, config.u_max_ms, calm_v, max_v
+            c.status = "bisect"
+    else:
+        U, bad, v = res[0]
+        if bad:
+            c.hi, c.value_hi = U, v
+        else:
+            c.lo, c.value_lo = U, v
+    if c.status == "bisect" and c.hi - c.lo <= config.tol_ms:
+        c.status = "converged"
+
+
+def _rounds_left(chains: list[_Chain], config: CWCConfig) -> int:
+    """Evaluations still to come (for the progress bar): rounds left of the widest bracket."""
+    active = [c for c in chains if c.status == "bisect"]
+    if not active:
+        return 0
+    left = max(math.ceil(math.log2((c.hi - c.lo) / config.tol_ms)) for c in active)
+    return len(active) * max(left, 1)
+
+
+def _cwc_result(
+    config: CWCConfig,
+    chains: list[_Chain],
+    out_p: Path,
+    n_eval: int,
+    n_computed: int,
+    wall_s: float,
+    plots: bool,
+) -> CWCResult:
+    """The curves' tables (and figure) from the finished chains."""
     from railwind.physics.params import preset
 
-    t0 = time.perf_counter()
-    chains = [
-        _Chain(v, a, wt, s)
-        for v, a, wt, s in itertools.product(config.speeds_kmh, config.angles_deg, config.wind_to,
-                                             config.seeds)  # fmt: skip
-    ]
-    own = engine is None
-    eng = engine if engine is not None else make_engine(workers, scheduler, dask_local)
-    out_p = Path(out)
-    store = ResultStore(out_p)
-    out_p.mkdir(parents=True, exist_ok=True)
-    write_toml(config.to_dict(), out_p / "cwc.toml", header="railwind cwc configuration")
-    n_rounds = 2 + max(0, math.ceil(math.log2(config.u_max_ms / config.tol_ms)))
-    bar = Progress(len(chains) * n_rounds, 0, desc="cwc", enabled=progress)
-    n_eval = 0
-    before = store.keys()
-    computed: set[str] = set()
-    try:
-        while True:
-            # the next wind speed of every unfinished chain
-            asks: list[tuple[_Chain, float]] = []
-            for c in chains:
-                if c.status == "start":
-                    asks += [(c, 0.0), (c, config.u_max_ms)]
-                elif c.status == "bisect":
-                    asks.append((c, 0.5 * (c.lo + c.hi)))
-            if not asks:
-                break
-            cases = [config.case(c.speed_kmh, c.angle_deg, c.wind_to, c.seed, U) for c, U in asks]
-            uniq = list({k.key(): k for k in cases}.values())
-            computed |= {k.key() for k in uniq} - before
-            records = dict(zip((k.key() for k in uniq),
-                               execute(uniq, store, eng, progress=None), strict=True))  # fmt: skip
-            n_eval += len(asks)
-            bar.update(len(asks))
-            results: dict[int, list[tuple[float, bool, float | None]]] = {}
-            for (c, U), case in zip(asks, cases, strict=True):
-                exceeded, value = _verdict(records[case.key()], config.criterion)
-                results.setdefault(id(c), []).append((U, exceeded, value))
-                c.evals += 1
-            for c in chains:
-                res = results.get(id(c))
-                if not res:
-                    continue
-                if any(bad is None for _, bad, _ in res):
-                    c.status = "error"  # the model failed at this point: the chain stops here
-                    continue
-                if c.status == "start":
-                    (_, calm_bad, calm_v), (_, max_bad, max_v) = res
-                    if calm_bad:
-                        c.status, c.lo, c.hi, c.value_hi = "unsafe_without_wind", 0.0, 0.0, calm_v
-                    elif not max_bad:
-                        c.status, c.lo, c.value_lo = "safe_at_u_max", config.u_max_ms, max_v
-                    else:
-                        c.lo, c.hi, c.value_lo, c.value_hi = 0.0, config.u_max_ms, calm_v, max_v
-                        c.status = "bisect"
-                else:
-                    U, bad, v = res[0]
-                    if bad:
-                        c.hi, c.value_hi = U, v
-                    else:
-                        c.lo, c.value_lo = U, v
-                if c.status == "bisect" and c.hi - c.lo <= config.tol_ms:
-                    c.status = "converged"
-            # a better estimate of the total for the bar: rounds left of the widest bracket
-            active = [c for c in chains if c.status == "bisect"]
-            if active:
-                left = max(math.ceil(math.log2((c.hi - c.lo) / config.tol_ms)) for c in active)
-                bar.set_total(bar.done + len(active) * max(left, 1))
-            else:
-                bar.set_total(bar.done)
-    finally:
-        bar.close()
-        if own:
-            eng.close()
     by_dir = tidy_frame([_chain_row(c, config) for c in chains])
     summary = _summarize(by_dir)
     vb = preset(config.preset).balance_speed_ms(config.radius_m, config.cant_rad) * 3.6 \
         if math.isfinite(config.radius_m) and config.cant_rad > 0 else math.nan  # fmt: skip
     files = write_table(by_dir, out_p, "cwc") + write_table(summary, out_p, "cwc_summary")
-    result = CWCResult(summary=summary, by_direction=by_dir, config=config, balance_speed_kmh=vb,
-                       out=out_p, n_evaluations=n_eval, n_computed=len(computed),
-                       wall_s=time.perf_counter() - t0, files=files)  # fmt: skip
+    result = CWCResult(
+        summary=summary, by_direction=by_dir, config=config, balance_speed_kmh=vb, out=out_p,
+        n_evaluations=n_eval, n_computed=n_computed, wall_s=wall_s, files=files,
+    )
     if plots:
         from railwind.analysis.plots import cwc_figure
 

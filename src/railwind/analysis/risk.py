@@ -30,11 +30,9 @@ import numpy as np
 
 from railwind.analysis._config import SimOptions, option_tuple
 from railwind.analysis.case import FAILED_OUTCOMES, Case
-from railwind.analysis.engine import Engine, make_engine
-from railwind.analysis.progress import Progress
-from railwind.analysis.runner import execute
-from railwind.analysis.store import ResultStore
-from railwind.analysis.tables import tidy_frame, write_table, write_toml
+from railwind.analysis.engine import Engine
+from railwind.analysis.runner import execute_with_progress, open_study
+from railwind.analysis.tables import tidy_frame, write_table
 from railwind.errors import ParameterError, strict_keywords
 from railwind.options import check_option
 
@@ -230,29 +228,13 @@ def run_risk(
     -------
     RiskResult
     """
-    import pandas as pd
-
     t0 = time.perf_counter()
     pairs = config.cases()
-    cases = [c for _, c in pairs]
-    own = engine is None
-    eng = engine if engine is not None else make_engine(workers, scheduler, dask_local)
-    out_p = Path(out)
-    store = ResultStore(out_p)
-    try:
-        out_p.mkdir(parents=True, exist_ok=True)
-        write_toml(config.to_dict(), out_p / "risk.toml", header="railwind risk configuration")
-        have = store.keys()
-        uniq = list({c.key(): c for c in cases}.values())
-        n_skip = sum(1 for c in uniq if c.key() in have)
-        bar = Progress(len(uniq), n_skip, desc="risk", enabled=progress)
-        try:
-            records = {r["key"]: r for r in execute(uniq, store, eng, progress=bar)}
-        finally:
-            bar.close()
-    finally:
-        if own:
-            eng.close()
+    uniq = list({c.key(): c for _, c in pairs}.values())
+    where = dict(engine=engine, workers=workers, scheduler=scheduler, dask_local=dask_local)
+    with open_study(out, config, "risk.toml", "railwind risk configuration", **where) as (eng, store, out_p):
+        found, n_skip = execute_with_progress(uniq, store, eng, "risk", progress)
+    records = {r["key"]: r for r in found}
     rows, columns = [], None
     for i, c in pairs:
         rec = records[c.key()]
@@ -260,54 +242,64 @@ def run_risk(
             columns = ["sample", *rec["columns"]]
         rows.append({"sample": i, **rec["row"]})
     samples = tidy_frame(rows, columns)
-
-    # exceedance indicators: (sample, direction) -> {quantity: bool}
-    ind = {(i, int(r["wind_to"])): _exceedances(r) for i, r in zip(
-        (p[0] for p in pairs), rows, strict=True)}  # fmt: skip
-    quantities = list(next(iter(ind.values())))
-    n = config.n_samples
-    # samples the model could not run count as exceedances (conservative) and are reported
-    errors = {wt: sum(1 for (i, w), r in zip(ind, rows, strict=True)
-                      if w == wt and r["outcome"] == "error") for wt in config.wind_to}  # fmt: skip
-    est, conv = [], []
-    for q in quantities:
-        per_dir = {}
-        for wt in config.wind_to:
-            hits = np.array([ind[(i, wt)][q] for i in range(n)], dtype=bool)
-            per_dir[wt] = hits
-            k = int(hits.sum())
-            lo, hi = wilson_interval(k, n)
-            est.append({"quantity": q, "wind_to": str(wt), "k": k, "n": n, "p": k / n, "lo": lo,
-                        "hi": hi, "worse_wind_to": wt, "errors": errors[wt]})  # fmt: skip
-        worse = max(config.wind_to, key=lambda w: (per_dir[w].sum(), -config.wind_to.index(w)))
-        k = int(per_dir[worse].sum())
-        lo, hi = wilson_interval(k, n)
-        est.append({"quantity": q, "wind_to": "worse", "k": k, "n": n, "p": k / n, "lo": lo,
-                    "hi": hi, "worse_wind_to": worse, "errors": errors[worse]})  # fmt: skip
-        cum = np.cumsum(per_dir[worse])
-        for m in range(1, n + 1):
-            lo_m, hi_m = wilson_interval(int(cum[m - 1]), m)
-            conv.append({"quantity": q, "wind_to": worse, "n": m, "p": cum[m - 1] / m,
-                         "lo": lo_m, "hi": hi_m})  # fmt: skip
-    estimates = tidy_frame(est)
-    convergence = pd.DataFrame(conv)
+    estimates, convergence = _estimates(config, [i for i, _ in pairs], rows)
     files = write_table(samples, out_p, "risk_samples") + write_table(estimates, out_p, "risk")
     from railwind._io import atomic_write_frame
 
     atomic_write_frame(convergence, out_p / "risk_convergence.csv")
     files.append(out_p / "risk_convergence.csv")
-    result = RiskResult(samples=samples, estimates=estimates, convergence=convergence,
-                        config=config, out=out_p, n_computed=len(uniq) - n_skip,
-                        wall_s=time.perf_counter() - t0, files=files)  # fmt: skip
+    result = RiskResult(
+        samples=samples, estimates=estimates, convergence=convergence, config=config, out=out_p,
+        n_computed=len(uniq) - n_skip, wall_s=time.perf_counter() - t0, files=files,
+    )
     if plots:
-        from railwind import criteria
-        from railwind.analysis.plots import risk_figure
-
-        # "unsafe" (the summary's safe flag) is the paper set's verdict: drawn once, as "paper"
-        shown = convergence[convergence["quantity"].isin(list(criteria.LIMIT_SETS))]
-        title = (f"exceedance probability at {config.speed_kmh:g} km/h, U = {config.wind_speed_ms:g} m/s "
-                 f"at {config.wind_angle_deg:g}°\nirregularities {config.irregularities}, "
-                 f"{config.creep} creep, turbulence {'on' if config.turbulence else 'off'}, "
-                 f"N = {n} seeds (worse wind direction)")  # fmt: skip
-        files.append(risk_figure(shown, out_p / "figures" / "risk_convergence.png", title=title))
+        files.append(_risk_figure(config, convergence, out_p))
     return result
+
+
+def _estimates(config: RiskConfig, sample: list[int], rows: list[dict[str, Any]]):
+    """(estimates, convergence) frames from the case rows of (sample, direction)."""
+    import pandas as pd
+
+    # exceedance indicators: (sample, direction) -> {quantity: bool}
+    ind = {(i, int(r["wind_to"])): _exceedances(r) for i, r in zip(sample, rows, strict=True)}
+    n = config.n_samples
+    # samples the model could not run count as exceedances (conservative) and are reported
+    failed = [w for (_, w), r in zip(ind, rows, strict=True) if r["outcome"] == "error"]
+    errors = {wt: failed.count(wt) for wt in config.wind_to}
+    est, conv = [], []
+    for q in next(iter(ind.values())):
+        per_dir = {wt: np.array([ind[(i, wt)][q] for i in range(n)], dtype=bool) for wt in config.wind_to}
+        for wt in config.wind_to:
+            est.append(_estimate(q, str(wt), per_dir[wt], wt, errors[wt]))
+        worse = max(config.wind_to, key=lambda w: (per_dir[w].sum(), -config.wind_to.index(w)))
+        est.append(_estimate(q, "worse", per_dir[worse], worse, errors[worse]))
+        cum = np.cumsum(per_dir[worse])
+        for m in range(1, n + 1):
+            lo_m, hi_m = wilson_interval(int(cum[m - 1]), m)
+            row = {"quantity": q, "wind_to": worse, "n": m, "p": cum[m - 1] / m, "lo": lo_m, "hi": hi_m}
+            conv.append(row)
+    return tidy_frame(est), pd.DataFrame(conv)
+
+
+def _estimate(quantity: str, label: str, hits: np.ndarray, wind_to: int, errors: int) -> dict[str, Any]:
+    """One estimate row: k of n exceedances, p and its Wilson interval."""
+    k, n = int(hits.sum()), hits.size
+    lo, hi = wilson_interval(k, n)
+    return {
+        "quantity": quantity, "wind_to": label, "k": k, "n": n, "p": k / n, "lo": lo, "hi": hi,
+        "worse_wind_to": wind_to, "errors": errors,
+    }
+
+
+def _risk_figure(config: RiskConfig, convergence, out_p: Path) -> Path:
+    from railwind import criteria
+    from railwind.analysis.plots import risk_figure
+
+    # "unsafe" (the summary's safe flag) is the paper set's verdict: drawn once, as "paper"
+    shown = convergence[convergence["quantity"].isin(list(criteria.LIMIT_SETS))]
+    title = (f"exceedance probability at {config.speed_kmh:g} km/h, U = {config.wind_speed_ms:g} m/s "
+             f"at {config.wind_angle_deg:g}°\nirregularities {config.irregularities}, "
+             f"{config.creep} creep, turbulence {'on' if config.turbulence else 'off'}, "
+             f"N = {config.n_samples} seeds (worse wind direction)")  # fmt: skip
+    return risk_figure(shown, out_p / "figures" / "risk_convergence.png", title=title)

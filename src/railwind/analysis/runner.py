@@ -7,13 +7,16 @@ they arrive; callers read the records back in their own (deterministic) order.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from railwind.analysis.case import Case, code_fingerprint, run_case
-from railwind.analysis.engine import Engine
+from railwind.analysis.engine import Engine, make_engine
 from railwind.analysis.progress import Progress
 from railwind.analysis.store import ResultStore
+from railwind.analysis.tables import write_toml
 from railwind.errors import ParameterError
 
 
@@ -102,3 +105,46 @@ def execute(
                              f"kept in {store.root} and a re-run resumes") from exc  # fmt: skip
     return [unstored[k] if k in unstored else store.get(k) for k in keys]
 
+
+
+@contextmanager
+def open_study(
+    out: str | os.PathLike,
+    config: Any,
+    toml: str,
+    header: str,
+    *,
+    engine: Engine | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    dask_local: int | None = None,
+) -> Iterator[tuple[Engine, ResultStore, Path]]:
+    """(engine, store, output folder) of a study, with its configuration written to ``toml``.
+
+    The engine is ``engine`` or one made from ``workers``/``scheduler``/``dask_local``; one made
+    here is closed on exit, a given one is left to its owner.
+    """
+    own = engine is None
+    eng = engine if engine is not None else make_engine(workers, scheduler, dask_local)
+    out_p = Path(out)
+    try:
+        out_p.mkdir(parents=True, exist_ok=True)
+        write_toml(config.to_dict(), out_p / toml, header=header)
+        yield eng, ResultStore(out_p), out_p
+    finally:
+        if own:
+            eng.close()
+
+
+def execute_with_progress(
+    cases: list[Case], store: ResultStore, engine: Engine, desc: str, progress: bool, **kwargs: Any
+) -> tuple[list[dict[str, Any]], int]:
+    """:func:`execute` with a progress bar; returns (records in the cases' order, how many were
+    already in the store)."""
+    have = store.keys()
+    n_skip = sum(1 for k in {c.key() for c in cases} if k in have)
+    bar = Progress(len({c.key() for c in cases}), n_skip, desc=desc, enabled=progress)
+    try:
+        return execute(cases, store, engine, progress=bar, **kwargs), n_skip
+    finally:
+        bar.close()

@@ -19,12 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from railwind.analysis.engine import Engine, MissingExtraError, make_engine
+from railwind.analysis.engine import Engine, MissingExtraError
 from railwind.analysis.grid import SweepGrid
-from railwind.analysis.progress import Progress
-from railwind.analysis.runner import execute
-from railwind.analysis.store import ResultStore
-from railwind.analysis.tables import sweep_summary, tidy_frame, write_table, write_toml
+from railwind.analysis.runner import execute_with_progress, open_study
+from railwind.analysis.tables import sweep_summary, tidy_frame, write_table
 from railwind.errors import strict_keywords
 
 
@@ -120,25 +118,11 @@ def run_sweep(
     if rrd_dir is not None:
         check_recording_available()
     cases = grid.cases()
-    own_engine = engine is None
-    eng = engine if engine is not None else make_engine(workers, scheduler, dask_local)
-    try:
-        out = Path(out)
-        store = ResultStore(out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_toml(grid.to_dict(), out / "grid.toml", header="railwind sweep grid (--config)")
-        have = store.keys()
-        n_skip = sum(1 for c in cases if c.key() in have)
-        bar = Progress(len(cases), n_skip, desc="sweep", enabled=progress)
-        try:
-            records = execute(cases, store, eng, progress=bar, rrd_dir=rrd_dir,
-                              rrd_unsafe_only=rrd_unsafe_only)  # fmt: skip
-        finally:
-            bar.close()
+    where = dict(engine=engine, workers=workers, scheduler=scheduler, dask_local=dask_local)
+    with open_study(out, grid, "grid.toml", "railwind sweep grid (--config)", **where) as (eng, store, out):
+        rrd = dict(rrd_dir=rrd_dir, rrd_unsafe_only=rrd_unsafe_only)
+        records, n_skip = execute_with_progress(cases, store, eng, "sweep", progress, **rrd)
         engine_name = eng.describe()
-    finally:
-        if own_engine:
-            eng.close()
     columns = next((r["columns"] for r in records if r["row"]["outcome"] != "error"), None)
     table = tidy_frame([r["row"] for r in records], columns)
     files = write_table(table, out, "sweep")
