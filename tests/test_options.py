@@ -208,3 +208,19 @@ def test_cli_set_and_flags_reach_simulate(monkeypatch):
     assert seen == dict(
         speed_kmh=90.0, wind_ramp_s=4.0, turbulence=False, creep="linear", on_divergence="report"
     )
+
+
+def test_store_says_why_its_cases_are_not_reused(tmp_path):
+    from railwind.analysis import Case, ResultStore
+
+    store = ResultStore(tmp_path)
+    old = Case(100.0, 90.0, 17.2, "none", "linear", 0)
+    other = Case(120.0, 90.0, 17.2, "none", "linear", 0)
+    assert store.explain_misses([old]) is None  # empty store
+    # the same case stored by older code: another key, and the store says which code made it
+    store.put(
+        {"key": "0123456789abcdef", "case": old.to_dict(), "row": {}, "meta": {"code": "feedfacecafebeef"}}
+    )
+    note = store.explain_misses([old, other])
+    assert note.startswith("1 of the 2 cases to compute are in") and "model code feedfacecafebeef" in note
+    assert store.explain_misses([other]) is None  # nothing stored matches a new case

@@ -100,6 +100,19 @@ def _opt(default: Any, doc: str, **spec: Any) -> Any:
     return field(default=default, metadata={"spec": OptionSpec(doc, **spec)})
 
 
+def _number(default: Any, unit: str, low: float | None, high: float | None, doc: str, **spec: Any) -> Any:
+    return _opt(default, doc, unit=unit, low=low, high=high, **spec)
+
+
+def _choice(default: Any, choices: tuple | str, doc: str, **spec: Any) -> Any:
+    return _opt(default, doc, kind="choice", choices=choices, **spec)
+
+
+_PARAMS = "railwind.physics.params:"  # the physics modules hold the choices of the model
+_OPEN = {"low_inclusive": False}  # the lower end of the range is excluded
+_AXIS = {"axis": True}
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """Every serialisable input of one :func:`railwind.simulate` run (validated on creation).
@@ -108,104 +121,74 @@ class RunOptions:
     unit, range and doc are in :func:`spec`; :func:`options_table` prints them all.
     """
 
-    speed_kmh: float = _opt(
-        120.0, "Vehicle speed (V_min = 1 m/s, spec §14.13).", unit="km/h", low=3.6, high=1000.0, axis=True
+    speed_kmh: float = _number(
+        120.0, "km/h", 3.6, 1000.0, "Vehicle speed (V_min = 1 m/s, spec §14.13).", **_AXIS
     )
-    wind_angle_deg: float = _opt(
+    wind_angle_deg: float = _number(
         90.0,
-        "Angle between travel and where the wind blows to (90 = pure cross-wind).",
-        unit="deg",
-        low=0.0,
-        high=180.0,
-        axis=True,
+        "deg",
+        0.0,
+        180.0,
+        "Angle between travel and where the wind blows to (90 = cross-wind).",
+        **_AXIS,
     )
-    wind_speed_ms: float = _opt(
-        17.2, "Mean wind speed U; 0 = no wind.", unit="m/s", low=0.0, high=60.0, axis=True
+    wind_speed_ms: float = _number(17.2, "m/s", 0.0, 60.0, "Mean wind speed U; 0 = no wind.", **_AXIS)
+    irregularities: str = _choice(
+        "low", IRREGULARITY_LEVELS, "ORE B176 irregularity level (spec §6).", **_AXIS
     )
-    irregularities: str = _opt(
-        "low", "ORE B176 irregularity level (spec §6).", kind="choice", choices=IRREGULARITY_LEVELS, axis=True
+    creep: str | None = _choice(
+        None, _PARAMS + "CREEP_MODELS", "Creep law (spec §5.5); none = from switches.", optional=True, **_AXIS
     )
-    creep: str | None = _opt(
+    seed: int = _opt(0, "Seed of irregularities and turbulence.", kind="integer", low=0, **_AXIS)
+    wind_to: int | None = _choice(
         None,
-        "Creep law (spec §5.5); none = from switches.",
-        kind="choice",
-        choices="railwind.physics.params:CREEP_MODELS",
+        (1, -1),
+        "+1: wind towards the outer rail, -1 the other way (spec §14.7); none = from switches.",
         optional=True,
-        axis=True,
-    )
-    seed: int = _opt(
-        0,
-        "Seed of irregularities and turbulence (SeedSequence(seed).spawn(2)).",
-        kind="integer",
-        low=0,
-        axis=True,
-    )
-    wind_to: int | None = _opt(
-        None,
-        "Wind direction: +1 towards the outer rail, -1 the other way (spec §14.7); none = from switches.",
-        kind="choice",
-        choices=(1, -1),
-        optional=True,
-        axis=True,
+        **_AXIS,
     )
     radius_m: float = _opt(6250.0, "Curve radius; inf = tangent track.", kind="radius", unit="m", low=100.0)
-    cant_rad: float = _opt(0.0873, "Cant (superelevation) angle phi_se.", unit="rad", low=-0.2, high=0.2)
+    cant_rad: float = _number(0.0873, "rad", -0.2, 0.2, "Cant (superelevation) angle phi_se.")
     turbulence: bool = _opt(
         True, "Add Simiu-Scanlan turbulence u, w to the mean wind (spec §7.1).", kind="bool"
     )
-    wind_mode: str | None = _opt(
+    wind_mode: str | None = _choice(
         None,
+        _PARAMS + "WIND_MODES",
         "Aerodynamic force form (spec §7.2); none = from switches.",
-        kind="choice",
-        choices="railwind.physics.params:WIND_MODES",
         optional=True,
     )
-    duration_s: float | None = _opt(
+    duration_s: float | None = _number(
         None,
-        "Simulated time; none = ramps + eval_length_m of track.",
-        unit="s",
-        low=0.0,
-        high=3600.0,
-        low_inclusive=False,
-        optional=True,
-    )
-    dt_s: float | None = _opt(
-        None,
-        "RK4 step; none = the contact model's (5e-4 s physical, 1e-4 s paper).",
-        unit="s",
-        low=0.0,
-        high=0.01,
-        low_inclusive=False,
-        optional=True,
-    )
-    preset: str = _opt(
-        "appendix2", "Vehicle parameter preset.", kind="choice", choices="railwind.physics.params:PRESETS"
-    )
-    switches: str = _opt(
-        "physical",
-        "Model switch set (spec §0, §14.9).",
-        kind="choice",
-        choices="railwind.physics.params:SWITCH_PRESETS",
-    )
-    aero_table: str = _opt("sin2", "Aerodynamic coefficient table name or CSV path.", kind="table")
-    eval_length_m: float = _opt(
-        1000.0, "Track length of the statistics window.", unit="m", low=0.0, high=1e5, low_inclusive=False
-    )
-    kick_mm: float = _opt(
+        "s",
         0.0,
-        "Initial lateral displacement of all wheelsets, with kinematic roll (spec §14.12).",
-        unit="mm",
-        low=-9.0,
-        high=9.0,
+        3600.0,
+        "Simulated time; none = ramps + eval_length_m of track.",
+        optional=True,
+        **_OPEN,
     )
-    wind_ramp_s: float = _opt(
+    dt_s: float | None = _number(
+        None,
+        "s",
+        0.0,
+        0.01,
+        "RK4 step; none = the contact model's (5e-4 s, 1e-4 s paper).",
+        optional=True,
+        **_OPEN,
+    )
+    preset: str = _choice("appendix2", _PARAMS + "PRESETS", "Vehicle parameter preset.")
+    switches: str = _choice("physical", _PARAMS + "SWITCH_PRESETS", "Model switch set (spec §0, §14.9).")
+    aero_table: str = _opt("sin2", "Aerodynamic coefficient table name or CSV path.", kind="table")
+    eval_length_m: float = _number(1000.0, "m", 0.0, 1e5, "Track length of the statistics window.", **_OPEN)
+    kick_mm: float = _number(0.0, "mm", -9.0, 9.0, "Initial lateral offset of all wheelsets (spec §14.12).")
+    wind_ramp_s: float = _number(
         1.5,
-        "Cosine ramp of mean wind and turbulence; the statistics window opens when it ends (spec §14.13).",
-        unit="s",
-        low=0.0,
-        high=120.0,
-        low_inclusive=False,
+        "s",
+        0.0,
+        120.0,
+        "Cosine ramp of mean wind and turbulence; the window opens when it ends.",
         key_default_omitted=True,
+        **_OPEN,
     )
 
     def __post_init__(self) -> None:

@@ -7,6 +7,7 @@ they arrive; callers read the records back in their own (deterministic) order.
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -143,6 +144,9 @@ def execute_with_progress(
     already in the store)."""
     have = store.keys()
     n_skip = sum(1 for k in {c.key() for c in cases} if k in have)
+    note = store.explain_misses(cases) if n_skip < len(cases) and have else None
+    if note and progress:
+        print(f"{desc}: {note}", file=sys.stderr)
     bar = Progress(len({c.key() for c in cases}), n_skip, desc=desc, enabled=progress)
     try:
         return execute(cases, store, engine, progress=bar, **kwargs), n_skip

@@ -63,6 +63,38 @@ class ResultStore:
         with open(self.log_path, "a", encoding="utf-8") as f:
             f.write(json.dumps(line) + "\n")
 
+    def explain_misses(self, cases: list, *, max_files: int = 2000) -> str | None:
+        """Why ``cases`` that are not in the store are not, if the store holds the same cases
+        under other keys: the model code, the schema or the package version changed since they
+        were computed (the key hashes all three, see :func:`railwind.analysis.case.case_key`).
+
+        Returns None when nothing stored matches a missing case (new cases, or an empty store).
+        At most ``max_files`` stored records are read.
+        """
+        from railwind.analysis.case import STORE_SCHEMA, Case, code_fingerprint
+
+        have = self.keys()
+        missing = {_case_text(c): c for c in cases if c.key() not in have}
+        if not missing or not have:
+            return None
+        stale: dict[str, int] = {}
+        for key in sorted(have)[:max_files]:
+            try:
+                record = self.get(key)
+                text = _case_text(Case.from_dict(record["case"]))
+            except (OSError, ValueError, TypeError, KeyError):
+                continue  # an unreadable or foreign file explains nothing
+            if text in missing:
+                code = record.get("meta", {}).get("code")
+                reason = (f"model code {code} (now {code_fingerprint()})" if code != code_fingerprint()
+                          else f"another store schema or version (now schema {STORE_SCHEMA})")  # fmt: skip
+                stale[reason] = stale.get(reason, 0) + 1
+        if not stale:
+            return None
+        parts = "; ".join(f"{n} computed with {reason}" for reason, n in stale.items())
+        return (f"{sum(stale.values())} of the {len(missing)} cases to compute are in {self.root} under "
+                f"other keys ({parts}): they are computed again")  # fmt: skip
+
     def log_entries(self) -> list[dict[str, Any]]:
         """Parsed ``store.log`` lines (a line cut by a kill is skipped)."""
         if not self.log_path.is_file():
@@ -74,3 +106,8 @@ class ResultStore:
             except json.JSONDecodeError:
                 continue
         return out
+
+
+def _case_text(case) -> str:
+    # the identity of a case without the code: its key fields as canonical JSON
+    return json.dumps(case.key_dict(), sort_keys=True, allow_nan=True)
