@@ -7,6 +7,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -224,3 +225,29 @@ def test_store_says_why_its_cases_are_not_reused(tmp_path):
     note = store.explain_misses([old, other])
     assert note.startswith("1 of the 2 cases to compute are in") and "model code feedfacecafebeef" in note
     assert store.explain_misses([other]) is None  # nothing stored matches a new case
+
+
+def test_a_sweep_axis_is_one_field_and_one_entry():
+    # docs/architecture.md (d): a radius axis, written as a subclass here
+    from railwind.analysis import SweepGrid
+
+    @dataclasses.dataclass(frozen=True)
+    class RadiusGrid(SweepGrid):
+        radii_m: tuple[float, ...] = (6250.0, 2000.0)
+        AXES: ClassVar[dict[str, str]] = {"radii_m": "radius_m", **SweepGrid.AXES}
+        LIST_FIELDS: ClassVar[tuple[str, ...]] = tuple(AXES)
+
+    grid = RadiusGrid(speeds_kmh=(100.0,), angles_deg=(90.0,), irregularities=("none",), creep=("linear",))
+    assert [c.radius_m for c in grid.cases()] == [6250.0, 2000.0]
+    assert "radius_m" in grid.curve_columns()
+    with pytest.raises(
+        ParameterError, match=r"radii_m\[0\]=50(\.0)? is outside the allowed range \[100, inf\] m"
+    ):
+        RadiusGrid(radii_m=(50.0,))
+    assert grid.to_dict()["radii_m"] == [6250.0, 2000.0]  # written to grid.toml like the other axes
+
+
+def test_docs_options_table_is_current():
+    text = (DOCS / "analysis.md").read_text(encoding="utf-8")
+    table = text.split("<!-- options-table -->\n", 1)[1].split("\n<!-- /options-table -->", 1)[0]
+    assert table == options.options_table(), "regenerate with railwind.options.options_table()"

@@ -35,7 +35,7 @@ def flag_name(name: str) -> str:
 def help_text(name: str, *, show_default: bool = True) -> str:
     """``--help`` text of option ``name``: its doc, allowed values and default."""
     s = spec(name)
-    text = f"{s.doc} Allowed: {s.describe().replace('; none = default', '')}."
+    text = f"{s.doc} Allowed: {s.describe()}."
     if show_default and default(name) is not None:  # the doc says what None means
         text += f" Default: {default(name)}."
     return text

@@ -93,7 +93,7 @@ class OptionSpec:
             lo = "-inf" if self.low is None else f"{self.low:g}"
             hi = "inf" if self.high is None else f"{self.high:g}"
             text = f"{'[' if self.low_inclusive else '('}{lo}, {hi}] {self.unit}".rstrip()
-        return text + ("; none = default" if self.optional else "")
+        return text + (" or none" if self.optional else "")
 
 
 def _opt(default: Any, doc: str, **spec: Any) -> Any:

@@ -32,18 +32,6 @@ PAPER_ANGLES_DEG: tuple[float, ...] = (0.0, 30.0, 60.0, 90.0)
 PAPER_WIND_MS = 17.2
 
 
-#: The axes of the grid and the run option each one lists.
-AXES = {
-    "speeds_kmh": "speed_kmh",
-    "angles_deg": "wind_angle_deg",
-    "wind_speed_ms": "wind_speed_ms",
-    "irregularities": "irregularities",
-    "creep": "creep",
-    "seeds": "seed",
-    "wind_to": "wind_to",
-}
-
-
 @dataclass(frozen=True)
 class SweepGrid(SimOptions):
     """A full-factorial grid of :func:`railwind.simulate` runs.
@@ -86,12 +74,25 @@ class SweepGrid(SimOptions):
     limit_set: str = "paper"
     calm_at_zero_angle: bool = True
 
+    #: The axes and the run option each one lists, in table order (the first varies slowest).
+    #: A new axis is a field above and an entry here (or both in a subclass).
+    AXES: ClassVar[dict[str, str]] = {
+        "irregularities": "irregularities",
+        "creep": "creep",
+        "angles_deg": "wind_angle_deg",
+        "wind_speed_ms": "wind_speed_ms",
+        "wind_to": "wind_to",
+        "seeds": "seed",
+        "speeds_kmh": "speed_kmh",
+    }
+    #: Axes a curve of the summary and the figures runs along (the others tell curves apart).
+    ALONG_CURVE: ClassVar[tuple[str, ...]] = ("seeds", "speeds_kmh")
     LIST_FIELDS: ClassVar[tuple[str, ...]] = tuple(AXES)
 
     def __post_init__(self) -> None:
         from railwind import criteria
 
-        for name, option in AXES.items():
+        for name, option in self.AXES.items():
             self._set(name, option_tuple(name, getattr(self, name), option))
         check_choice("limit_set", self.limit_set, tuple(criteria.LIMIT_SETS))
         if not isinstance(self.calm_at_zero_angle, bool):
@@ -99,23 +100,29 @@ class SweepGrid(SimOptions):
         self._validate_sim_options()
 
     def cases(self) -> list[Case]:
-        """The cases in table order (irregularities, creep, angle, wind speed, direction, seed,
-        speed), calm duplicates removed; each is :meth:`Case.canonical`."""
+        """The cases in table order (the order of :attr:`AXES`: irregularities, creep, angle,
+        wind speed, direction, seed, speed), calm duplicates removed; each is
+        :meth:`Case.canonical`."""
         out: list[Case] = []
         seen: set[str] = set()
         opts = self.sim_options()
-        for irr, creep, angle, U, wt, seed, v in itertools.product(
-            self.irregularities, self.creep, self.angles_deg, self.wind_speed_ms, self.wind_to,
-            self.seeds, self.speeds_kmh,
-        ):  # fmt: skip
-            u = 0.0 if (angle == 0.0 and self.calm_at_zero_angle) else U
-            case = Case(speed_kmh=v, wind_angle_deg=angle, wind_speed_ms=u, irregularities=irr,
-                        creep=creep, seed=seed, wind_to=wt, **opts).canonical()  # fmt: skip
+        for values in itertools.product(*(getattr(self, axis) for axis in self.AXES)):
+            run = dict(zip(self.AXES.values(), values, strict=True))
+            if run["wind_angle_deg"] == 0.0 and self.calm_at_zero_angle:
+                run["wind_speed_ms"] = 0.0
+            case = Case(**{**opts, **run}).canonical()  # an axis overrides the pass-through value
             k = case.key()
             if k not in seen:
                 seen.add(k)
                 out.append(case)
         return out
+
+    @classmethod
+    def curve_columns(cls) -> list[str]:
+        """Table columns that tell the curves of the summary apart: every axis but speed and seed,
+        the wind angle last (the summary lists the angles of one setting together)."""
+        cols = [cls.AXES[a] for a in cls.AXES if a not in cls.ALONG_CURVE and a != "angles_deg"]
+        return [*cols, "wind_angle_deg"]
 
 
 def load_grid(config: str | Path | None = None, **overrides: Any) -> SweepGrid:

@@ -126,7 +126,7 @@ def run_sweep(
     columns = next((r["columns"] for r in records if r["row"]["outcome"] != "error"), None)
     table = tidy_frame([r["row"] for r in records], columns)
     files = write_table(table, out, "sweep")
-    summary = sweep_summary(table, grid.limit_set)
+    summary = sweep_summary(table, grid.limit_set, grid.curve_columns())
     from railwind._io import atomic_write_frame
 
     atomic_write_frame(summary, out / "summary.csv")

@@ -99,8 +99,9 @@ def _max_of(group, column: str) -> float:
     return group[column].max() if column in group else math.nan
 
 
-def sweep_summary(table, limit_set: str = "paper"):
-    """One line per curve of the figures: (irregularities, creep, U, direction, angle).
+def sweep_summary(table, limit_set: str = "paper", keys: list[str] | None = None):
+    """One line per curve of the figures: by ``keys`` (default irregularities, creep, U,
+    direction, angle; :meth:`railwind.analysis.SweepGrid.curve_columns`).
 
     Columns: ``cases``, ``passed`` (cases passing ``limit_set``), ``errors`` (cases that could
     not be simulated, outcome ``error``), the maxima of Q/P, offload and |D| over the speeds, and
@@ -111,8 +112,8 @@ def sweep_summary(table, limit_set: str = "paper"):
     """
     import pandas as pd
 
-    keys = [k for k in ("irregularities", "creep", "wind_speed_ms", "wind_to", "wind_angle_deg")
-            if k in table.columns]  # fmt: skip
+    keys = keys or ["irregularities", "creep", "wind_speed_ms", "wind_to", "wind_angle_deg"]
+    keys = [k for k in keys if k in table.columns]
     passed = f"{limit_set}_passed"
     out = []
     for vals, g in table.groupby(keys, sort=False, dropna=False):
