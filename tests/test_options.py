@@ -251,3 +251,16 @@ def test_docs_options_table_is_current():
     text = (DOCS / "analysis.md").read_text(encoding="utf-8")
     table = text.split("<!-- options-table -->\n", 1)[1].split("\n<!-- /options-table -->", 1)[0]
     assert table == options.options_table(), "regenerate with railwind.options.options_table()"
+
+
+def test_options_import_without_gymnasium():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['gymnasium'] = None\n"
+        "import railwind.options, railwind.cli_options\n"
+        "print(railwind.options.RunOptions(speed_kmh=90).speed_kmh)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "90.0"

@@ -112,8 +112,8 @@ def _print_summary(s: dict) -> None:
     Console().print(t)
     if s.get("settle_window_s"):
         lo, hi = s["settle_window_s"]
-        typer.echo(f"settled: mean over {lo:.2f}-{hi:.2f} s, the end of the window; the maxima "
-                   "also hold the response to the wind ramp")  # fmt: skip
+        note = "the maxima also hold the response to the wind ramp"
+        typer.echo(f"settled: mean over {lo:.2f}-{hi:.2f} s, the end of the window; {note}")
     typer.echo(
         f"outcome: {s['outcome']}  safe: {s['safe']}  window: {s['window_s'][0]:.2f}-"
         f"{s['window_s'][1]:.2f} s  dt: {s['dt_s']} s  steps: {s['steps']}  "

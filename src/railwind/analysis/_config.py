@@ -36,8 +36,8 @@ def option_tuple(name: str, value: object, option: str) -> tuple:
     """An axis of a study: values of the run option ``option``, each validated by
     :func:`railwind.options.check_option` (the message names the element, ``speeds_kmh[1]``);
     repeats dropped, order kept."""
-    return _dedupe([check_option(option, v, label=f"{name}[{i}]")
-                    for i, v in enumerate(as_tuple(name, value))])  # fmt: skip
+    values = as_tuple(name, value)
+    return _dedupe([check_option(option, v, label=f"{name}[{i}]") for i, v in enumerate(values)])
 
 
 def choice_tuple(name: str, value: object, allowed: tuple) -> tuple:
@@ -177,10 +177,15 @@ def _set(self: Config, name: str, value: Any) -> None:
 
 
 def _sim_options_doc() -> str:
-    lines = ["Options passed through to every :func:`railwind.simulate` call of a study.", "",
-             "The fields are the :class:`~railwind.options.RunOptions` that are not study axes",
-             "(:func:`railwind.options.passthrough_fields`), with their defaults and checks.", "",
-             "Attributes", "----------"]  # fmt: skip
+    lines = [
+        "Options passed through to every :func:`railwind.simulate` call of a study.",
+        "",
+        "The fields are the :class:`~railwind.options.RunOptions` that are not study axes",
+        "(:func:`railwind.options.passthrough_fields`), with their defaults and checks.",
+        "",
+        "Attributes",
+        "----------",
+    ]
     for name in passthrough_fields():
         s = spec(name)
         lines += [f"{name} : {s.kind}", f"    {s.doc} {s.describe()}."]
@@ -190,11 +195,19 @@ def _sim_options_doc() -> str:
 #: Generated from :class:`~railwind.options.RunOptions`, so a new run option needs no edit here.
 SimOptions = make_dataclass(
     "SimOptions",
-    [(f.name, f.type, field(default=f.default, metadata=f.metadata))
-     for f in fields(RunOptions) if f.name in passthrough_fields()],
+    [
+        (f.name, f.type, field(default=f.default, metadata=f.metadata))
+        for f in fields(RunOptions)
+        if f.name in passthrough_fields()
+    ],
     bases=(Config,),
     frozen=True,
-    namespace={"__post_init__": _validate_sim_options, "_validate_sim_options": _validate_sim_options,
-               "sim_options": _sim_options, "_set": _set, "__doc__": _sim_options_doc(),
-               "__module__": __name__},
-)  # fmt: skip
+    namespace={
+        "__post_init__": _validate_sim_options,
+        "_validate_sim_options": _validate_sim_options,
+        "sim_options": _sim_options,
+        "_set": _set,
+        "__doc__": _sim_options_doc(),
+        "__module__": __name__,
+    },
+)

@@ -141,8 +141,9 @@ class Case(RunOptions):
         """Rough cost (RK4 steps) for scheduling the longest cases first."""
         dt = self.dt_s or 5e-4
         v = self.speed_kmh / 3.6
-        dur = self.duration_s if self.duration_s is not None else (
-            (self.eval_length_m + 60.0) / v + self.wind_ramp_s)  # fmt: skip
+        dur = self.duration_s
+        if dur is None:
+            dur = (self.eval_length_m + 60.0) / v + self.wind_ramp_s
         return dur / dt
 
 
@@ -160,8 +161,8 @@ def code_fingerprint() -> str:
     """Hash of the source that determines a row: physics, simulate, criteria, the run options,
     this module and the shipped coefficient tables [16 hex]."""
     root = Path(railwind.__file__).parent
-    files = sorted([*(root / "physics").glob("*.py"), root / "simulation.py", root / "criteria.py",
-                    root / "options.py", Path(__file__), *(root / "data").glob("aero_*.csv")])  # fmt: skip
+    files = [*(root / "physics").glob("*.py"), root / "simulation.py", root / "criteria.py"]
+    files = sorted([*files, root / "options.py", Path(__file__), *(root / "data").glob("aero_*.csv")])
     h = hashlib.sha256()
     for f in files:
         h.update(f.relative_to(root).as_posix().encode())
@@ -212,9 +213,9 @@ def simulate_wind_series(
     from railwind.simulation import schedule, simulate
 
     kwargs.pop("turbulence", None)
-    t_ramp, t_window = schedule(speed_kmh, kwargs.get("params"),
-                                preset_name=kwargs.get("preset", kwargs.get("preset_name", "appendix2")),
-                                wind_ramp_s=kwargs.get("wind_ramp_s", default("wind_ramp_s")))  # fmt: skip
+    name = kwargs.get("preset", kwargs.get("preset_name", "appendix2"))
+    ramp = kwargs.get("wind_ramp_s", default("wind_ramp_s"))
+    t_ramp, t_window = schedule(speed_kmh, kwargs.get("params"), preset_name=name, wind_ramp_s=ramp)
     t_window += float(window_delay_s)
     return simulate(
         speed_kmh, wind_angle_deg=wind_angle_deg, wind_series=wind_along,

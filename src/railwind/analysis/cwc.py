@@ -133,8 +133,8 @@ class CWCConfig(SimOptions):
     def __post_init__(self) -> None:
         from railwind import criteria
 
-        for name, option in (("speeds_kmh", "speed_kmh"), ("angles_deg", "wind_angle_deg"),
-                             ("wind_to", "wind_to"), ("seeds", "seed")):  # fmt: skip
+        axes = {"speeds_kmh": "speed_kmh", "angles_deg": "wind_angle_deg", "wind_to": "wind_to"}
+        for name, option in {**axes, "seeds": "seed"}.items():
             self._set(name, option_tuple(name, getattr(self, name), option))
         for name in ("irregularities", "creep"):
             self._set(name, check_option(name, getattr(self, name)))
@@ -145,8 +145,8 @@ class CWCConfig(SimOptions):
                                  "critical speed; allowed range (0, 180] deg")  # fmt: skip
         check_choice("scenario", self.scenario, SCENARIOS)
         check_choice("criterion", self.criterion, tuple(criteria.LIMIT_SETS))
-        self._set("u_max_ms", check_range("u_max_ms", self.u_max_ms, 0.0, spec("wind_speed_ms").high,
-                                          unit="m/s"))  # fmt: skip
+        u_max = check_range("u_max_ms", self.u_max_ms, 0.0, spec("wind_speed_ms").high, unit="m/s")
+        self._set("u_max_ms", u_max)
         self._set("tol_ms", check_range("tol_ms", self.tol_ms, 0.0, self.u_max_ms, unit="m/s"))
         if self.ramp_s is not None:
             self._set("ramp_s", check_range("ramp_s", self.ramp_s, 0.0, 120.0, unit="s"))

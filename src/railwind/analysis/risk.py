@@ -298,8 +298,10 @@ def _risk_figure(config: RiskConfig, convergence, out_p: Path) -> Path:
 
     # "unsafe" (the summary's safe flag) is the paper set's verdict: drawn once, as "paper"
     shown = convergence[convergence["quantity"].isin(list(criteria.LIMIT_SETS))]
-    title = (f"exceedance probability at {config.speed_kmh:g} km/h, U = {config.wind_speed_ms:g} m/s "
-             f"at {config.wind_angle_deg:g}°\nirregularities {config.irregularities}, "
-             f"{config.creep} creep, turbulence {'on' if config.turbulence else 'off'}, "
-             f"N = {config.n_samples} seeds (worse wind direction)")  # fmt: skip
+    title = (
+        f"exceedance probability at {config.speed_kmh:g} km/h, U = {config.wind_speed_ms:g} m/s "
+        f"at {config.wind_angle_deg:g}°\nirregularities {config.irregularities}, "
+        f"{config.creep} creep, turbulence {'on' if config.turbulence else 'off'}, "
+        f"N = {config.n_samples} seeds (worse wind direction)"
+    )
     return risk_figure(shown, out_p / "figures" / "risk_convergence.png", title=title)

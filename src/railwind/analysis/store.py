@@ -86,14 +86,16 @@ class ResultStore:
                 continue  # an unreadable or foreign file explains nothing
             if text in missing:
                 code = record.get("meta", {}).get("code")
-                reason = (f"model code {code} (now {code_fingerprint()})" if code != code_fingerprint()
-                          else f"another store schema or version (now schema {STORE_SCHEMA})")  # fmt: skip
+                reason = f"another store schema or version (now schema {STORE_SCHEMA})"
+                if code != code_fingerprint():
+                    reason = f"model code {code} (now {code_fingerprint()})"
                 stale[reason] = stale.get(reason, 0) + 1
         if not stale:
             return None
         parts = "; ".join(f"{n} computed with {reason}" for reason, n in stale.items())
-        return (f"{sum(stale.values())} of the {len(missing)} cases to compute are in {self.root} under "
-                f"other keys ({parts}): they are computed again")  # fmt: skip
+        n = sum(stale.values())
+        where = f"{n} of the {len(missing)} cases to compute are in {self.root} under other keys"
+        return f"{where} ({parts}): they are computed again"
 
     def log_entries(self) -> list[dict[str, Any]]:
         """Parsed ``store.log`` lines (a line cut by a kill is skipped)."""
