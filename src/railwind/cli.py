@@ -108,7 +108,7 @@ def _print_summary(s: dict) -> None:
         at = f"{where} {'' if when is None else f'{when:.2f} s'}"
         settled = s.get(f"settled_{name}")
         settled_at = f"{fmt(settled)} {s.get(f'settled_{name}_wheel') or ''}".rstrip()
-        t.add_row(label, fmt(s.get(key)), at, settled_at, f"{s.get('limit', 0.8):g}")
+        t.add_row(label, fmt(s.get(key)), at, settled_at, f"{s['limit']:g}")
     Console().print(t)
     if s.get("settle_window_s"):
         lo, hi = s["settle_window_s"]

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 import railwind
+from railwind.analysis.store import limit_set_key
 from railwind.errors import strict_keywords
 from railwind.options import RunOptions, default
 
@@ -118,7 +119,8 @@ class Case(RunOptions):
 
         The code fingerprint (:func:`code_fingerprint`) makes the store a cache that cannot
         serve rows of an older model: after any change to the physics, the criteria or the row
-        layout every case is computed again.
+        layout every case is computed again. :func:`~railwind.analysis.store.limit_set_key` adds
+        the limit sets registered from outside the package (their rows differ).
         """
         return case_key(self.key_dict(), code_fingerprint())
 
@@ -150,8 +152,11 @@ class Case(RunOptions):
 def case_key(case: dict[str, Any], code: str) -> str:
     """The store key [16 hex] of a case's :meth:`~railwind.options.RunOptions.key_dict` under
     the code fingerprint ``code``: a hash of the store schema, the package version, the code and
-    the case, so a key changes exactly when one of them does."""
-    payload = {"schema": STORE_SCHEMA, "railwind": railwind.__version__, "code": code, "case": case}
+    the case, plus the limit sets registered from outside the package
+    (:func:`~railwind.analysis.store.limit_set_key`, empty for the built-in sets), so a key
+    changes exactly when one of them does."""
+    payload = {"schema": STORE_SCHEMA, "railwind": railwind.__version__, "code": code, "case": case,
+               **limit_set_key()}  # fmt: skip
     text = json.dumps(payload, sort_keys=True, allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -161,7 +166,7 @@ def code_fingerprint() -> str:
     """Hash of the source that determines a row: physics, simulate, criteria, the run options,
     this module and the shipped coefficient tables [16 hex]."""
     root = Path(railwind.__file__).parent
-    files = [*(root / "physics").glob("*.py"), root / "simulation.py", root / "criteria.py"]
+    files = [*(root / "physics").glob("*.py"), root / "simulation.py", *(root / "criteria").glob("*.py")]
     files = sorted([*files, root / "options.py", Path(__file__), *(root / "data").glob("aero_*.csv")])
     h = hashlib.sha256()
     for f in files:
@@ -348,7 +353,7 @@ def limit_columns(result, case: Case) -> dict[str, Any]:
         ev = None
         if rec is not None:
             try:
-                ev = _aggregate(ls.evaluate(rec))
+                ev = criteria.aggregate(ls.evaluate(rec))
             except railwind.ParameterError:
                 ev = None  # e.g. a record too short for a 2 m sliding mean after an early overturn
         for crit in ls.criteria:
@@ -360,18 +365,6 @@ def limit_columns(result, case: Case) -> dict[str, Any]:
         cols[f"{name}_critical"] = None if ev is None else ev["critical"]
         cols[f"{name}_min_relative_margin"] = None if ev is None else ev["min_relative_margin"]
     return cols
-
-
-def _aggregate(crit: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """The verdict fields of :func:`railwind.criteria.evaluate_limits` from one set's criteria
-    (a test checks both agree)."""
-    critical = min(crit, key=lambda k: crit[k]["relative_margin"])
-    return {
-        "criteria": crit,
-        "passed": bool(all(c["passed"] for c in crit.values())),
-        "critical": critical,
-        "min_relative_margin": float(crit[critical]["relative_margin"]),
-    }
 
 
 def case_row(case: Case, result) -> dict[str, Any]:
