@@ -92,8 +92,9 @@ class ResultStore:
 
     def explain_misses(self, cases: list, *, max_files: int = 2000) -> str | None:
         """Why ``cases`` that are not in the store are not, if the store holds the same cases
-        under other keys: the model code, the schema or the package version changed since they
-        were computed (the key hashes all three, see :func:`railwind.analysis.case.case_key`).
+        under other keys: the model code, the schema, the package version or the registered limit
+        sets changed since they were computed (the key hashes them all, see
+        :func:`railwind.analysis.case.case_key`).
 
         Returns None when nothing stored matches a missing case (new cases, or an empty store).
         At most ``max_files`` stored records are read.
@@ -113,7 +114,7 @@ class ResultStore:
                 continue  # an unreadable or foreign file explains nothing
             if text in missing:
                 code = record.get("meta", {}).get("code")
-                reason = f"another store schema or version (now schema {STORE_SCHEMA})"
+                reason = f"another store schema, version or limit-set registry (now schema {STORE_SCHEMA})"
                 if code != code_fingerprint():
                     reason = f"model code {code} (now {code_fingerprint()})"
                 stale[reason] = stale.get(reason, 0) + 1
