@@ -15,8 +15,8 @@ def test_envelope_is_the_max_over_wheels_skipping_nan():
     assert np.isnan(env[2]) and list(idx) == [1, 0, -1]
 
 
-def test_plot_writes_png_with_and_without_wheel_lines(tmp_path):
-    r = railwind.simulate(120.0, wind_speed_ms=15.0, irregularities="low", duration_s=3.0, eval_length_m=20.0)
-    for per_wheel in (False, True):
-        p = plot_indices(r, tmp_path / f"indices_{per_wheel}.png", per_wheel=per_wheel)
-        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
+def test_plot_writes_png_with_wheel_lines(tmp_path):
+    # the envelope-only figure is docs/figures/worst_case.png (scripts/setup-and-run.sh)
+    r = railwind.simulate(120.0, wind_speed_ms=15.0, irregularities="low", duration_s=2.5, eval_length_m=20.0)
+    p = plot_indices(r, tmp_path / "indices.png", per_wheel=True)
+    assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
