@@ -21,9 +21,10 @@ modules are named as ``"module:NAME"`` and resolved when a value is checked.
 
 from __future__ import annotations
 
-import difflib
+import functools
 import importlib
 import math
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
@@ -304,14 +305,27 @@ def check_option(name: str, value: Any, *, label: str | None = None) -> Any:
 def _check_table(label: str, value: Any) -> str:
     if not isinstance(value, str):
         raise ParameterError(f"{label}={value!r} must be a table name or a CSV path")
-    from railwind.physics.aero import TABLE_NAMES, load_aero_table
+    from railwind.physics.aero import TABLE_NAMES
 
     if value not in TABLE_NAMES:
         try:
-            load_aero_table(value)
+            mtime = os.stat(value).st_mtime_ns
+        except OSError:
+            mtime = None  # let the loader say what is wrong with the path
+        try:
+            _load_table_once(value, mtime)
         except ParameterError as exc:
             raise ParameterError(f"{label}: {exc}") from None
     return value
+
+
+@functools.lru_cache(maxsize=16)
+def _load_table_once(path: str, mtime_ns: int | None) -> None:
+    # A study builds every case (and its canonical copy) with the same CSV table: parse it once
+    # per file version, not once per case.
+    from railwind.physics.aero import load_aero_table
+
+    load_aero_table(path)
 
 
 def build(
@@ -378,12 +392,6 @@ def _parse_text(key: str, s: OptionSpec, text: str) -> Any:
     return text
 
 
-def closest(name: str, valid: Iterable[str]) -> str | None:
-    """The valid name closest to ``name`` (difflib), or None."""
-    close = difflib.get_close_matches(str(name), sorted(valid), n=1, cutoff=0.5)
-    return close[0] if close else None
-
-
 def numpydoc_section(names: Iterable[str] | None = None, *, indent: int = 4) -> str:
     """An ``Other Parameters`` numpydoc section for ``names`` (default all fields), generated
     from the specs so that docstrings never restate a range by hand."""
@@ -434,9 +442,11 @@ __all__ = [
     "build",
     "check_option",
     "default",
+    "numpydoc_section",
     "option_names",
     "options_table",
     "parse_assignments",
     "passthrough_fields",
     "spec",
+    "with_option_keywords",
 ]
