@@ -418,7 +418,8 @@ def with_option_keywords(fn: Any, names: Iterable[str] | None = None) -> Any:
     ]
     fn.__signature__ = sig.replace(parameters=params + extra)
     if fn.__doc__ and "    Returns\n" in fn.__doc__:
-        fn.__doc__ = fn.__doc__.replace("    Returns\n", numpydoc_section(names) + "    Returns\n", 1)
+        section = numpydoc_section([p.name for p in extra])  # the others have their own entry
+        fn.__doc__ = fn.__doc__.replace("    Returns\n", section + "    Returns\n", 1)
     return fn
 
 
