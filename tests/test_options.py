@@ -7,6 +7,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -208,3 +209,58 @@ def test_cli_set_and_flags_reach_simulate(monkeypatch):
     assert seen == dict(
         speed_kmh=90.0, wind_ramp_s=4.0, turbulence=False, creep="linear", on_divergence="report"
     )
+
+
+def test_store_says_why_its_cases_are_not_reused(tmp_path):
+    from railwind.analysis import Case, ResultStore
+
+    store = ResultStore(tmp_path)
+    old = Case(100.0, 90.0, 17.2, "none", "linear", 0)
+    other = Case(120.0, 90.0, 17.2, "none", "linear", 0)
+    assert store.explain_misses([old]) is None  # empty store
+    # the same case stored by older code: another key, and the store says which code made it
+    store.put(
+        {"key": "0123456789abcdef", "case": old.to_dict(), "row": {}, "meta": {"code": "feedfacecafebeef"}}
+    )
+    note = store.explain_misses([old, other])
+    assert note.startswith("1 of the 2 cases to compute are in") and "model code feedfacecafebeef" in note
+    assert store.explain_misses([other]) is None  # nothing stored matches a new case
+
+
+def test_a_sweep_axis_is_one_field_and_one_entry():
+    # docs/architecture.md (d): a radius axis, written as a subclass here
+    from railwind.analysis import SweepGrid
+
+    @dataclasses.dataclass(frozen=True)
+    class RadiusGrid(SweepGrid):
+        radii_m: tuple[float, ...] = (6250.0, 2000.0)
+        AXES: ClassVar[dict[str, str]] = {"radii_m": "radius_m", **SweepGrid.AXES}
+        LIST_FIELDS: ClassVar[tuple[str, ...]] = tuple(AXES)
+
+    grid = RadiusGrid(speeds_kmh=(100.0,), angles_deg=(90.0,), irregularities=("none",), creep=("linear",))
+    assert [c.radius_m for c in grid.cases()] == [6250.0, 2000.0]
+    assert "radius_m" in grid.curve_columns()
+    with pytest.raises(
+        ParameterError, match=r"radii_m\[0\]=50(\.0)? is outside the allowed range \[100, inf\] m"
+    ):
+        RadiusGrid(radii_m=(50.0,))
+    assert grid.to_dict()["radii_m"] == [6250.0, 2000.0]  # written to grid.toml like the other axes
+
+
+def test_docs_options_table_is_current():
+    text = (DOCS / "analysis.md").read_text(encoding="utf-8")
+    table = text.split("<!-- options-table -->\n", 1)[1].split("\n<!-- /options-table -->", 1)[0]
+    assert table == options.options_table(), "regenerate with railwind.options.options_table()"
+
+
+def test_options_import_without_gymnasium():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['gymnasium'] = None\n"
+        "import railwind.options, railwind.cli_options\n"
+        "print(railwind.options.RunOptions(speed_kmh=90).speed_kmh)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "90.0"
