@@ -17,8 +17,8 @@ from railwind.analysis.case import Case, code_fingerprint, run_case
 from railwind.analysis.engine import Engine, make_engine
 from railwind.analysis.progress import Progress
 from railwind.analysis.store import ResultStore
-from railwind.criteria import LimitSet, adopt_limit_sets, external_limit_sets
 from railwind.analysis.tables import write_toml
+from railwind.criteria import LimitSet, adopt_limit_sets, external_limit_sets
 from railwind.errors import ParameterError
 
 
