@@ -798,16 +798,7 @@ def write_trajectory(
     return path
 
 
-def record_result(
-    result: SimulationResult,
-    path: str | os.PathLike,
-    *,
-    exaggeration: float = DEFAULT_EXAGGERATION,
-    irregularity_exaggeration: float | None = None,
-    display_rate_hz: float | None = DEFAULT_DISPLAY_RATE_HZ,
-    wind_arrow_m_per_ms: float = DEFAULT_WIND_ARROW_M_PER_MS,
-    recording_id: str | None = None,
-) -> Path:
+def record_result(result: SimulationResult, path: str | os.PathLike, **style: Any) -> Path:
     """Record a :func:`railwind.simulate` result to a ``.rrd`` file, headless.
 
     Parameters
@@ -816,18 +807,10 @@ def record_result(
         The run.
     path : str or PathLike
         Output ``.rrd`` file (parent folders are created; written atomically).
-    exaggeration : float
-        Factor on every DOF displacement [m] and angle [rad] in the 3D view (default 10).
-    irregularity_exaggeration : float, optional
-        Factor on the rail irregularities in the 3D view; default ``exaggeration`` (the
-        wheelsets then stay on the drawn rails).
-    display_rate_hz : float or None
-        Display rate [Hz] the integration samples are thinned to (default 50 Hz: one sample
-        in 40 at dt = 5e-4 s); None keeps every sample.
-    wind_arrow_m_per_ms : float
-        Wind arrow length per wind speed [m per m/s] (default 0.5).
-    recording_id : str, optional
-        Recording id (default: a fresh UUID).
+    **style
+        The keyword arguments of :func:`write_trajectory` (``exaggeration``,
+        ``irregularity_exaggeration``, ``display_rate_hz``, ``wind_arrow_m_per_ms``,
+        ``recording_id``, ...), with its defaults; an unknown name is a ``TypeError``.
 
     Returns
     -------
@@ -839,17 +822,10 @@ def record_result(
     >>> import railwind
     >>> from railwind.telemetry import record_result
     >>> result = railwind.simulate(300, wind_angle_deg=90, creep="nonlinear")  # doctest: +SKIP
-    >>> record_result(result, "worst.rrd")  # doctest: +SKIP
+    >>> record_result(result, "worst.rrd", display_rate_hz=None)  # doctest: +SKIP
     """
-    return write_trajectory(
-        trajectory_from_result(result),
-        path,
-        exaggeration=exaggeration,
-        irregularity_exaggeration=irregularity_exaggeration,
-        display_rate_hz=display_rate_hz,
-        wind_arrow_m_per_ms=wind_arrow_m_per_ms,
-        recording_id=recording_id,
-    )
+    # one signature (write_trajectory's) instead of a copy that can drift from it
+    return write_trajectory(trajectory_from_result(result), path, **style)
 
 
 def sweep_case_name(config: Mapping[str, Any]) -> str:
