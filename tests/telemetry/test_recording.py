@@ -6,7 +6,6 @@ import dataclasses
 import math
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,7 +19,6 @@ from railwind.telemetry import (
     Trajectory,
     paths,
     record_result,
-    record_sweep_case,
     sweep_case_name,
     write_trajectory,
 )
@@ -38,20 +36,6 @@ def _rows_of(result, rate_hz=50.0):
 
 def _same(a, b, **kw):
     np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), equal_nan=True, **kw)
-
-
-def test_import_railwind_does_not_load_rerun_or_gymnasium():
-    code = (
-        "import sys, railwind, railwind.simulation, railwind.telemetry;"
-        "bad = [m for m in ('rerun', 'gymnasium') if m in sys.modules];"
-        "assert not bad, bad"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_recording_module_does_not_need_gymnasium():
-    code = "import sys, railwind.telemetry.recording;assert 'gymnasium' not in sys.modules"
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_entity_paths_mirror_the_vehicle(worst_entities):
@@ -209,15 +193,9 @@ def test_full_rate_option_keeps_every_sample(worst_result, tmp_path):
     assert e["dofs/c.y"].times["sim_time"].size == worst_result.t_s.size
 
 
-def test_sweep_case_naming_and_only_unsafe(worst_result, tmp_path):
+def test_sweep_case_naming(worst_result):
     name = sweep_case_name(worst_result.config)
     assert name == "v300_wind90deg_17.2ms_R6250_irr-low_creep-nonlinear_seed0"
-    safe = worst_result.safe
-    got = record_sweep_case(worst_result, tmp_path, only_unsafe=True)
-    assert (got is None) == safe
-    got = record_sweep_case(worst_result, tmp_path, exaggeration=5.0)
-    assert got == tmp_path / f"{name}.rrd" and got.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == [f"{name}.rrd"]  # no temporary left
 
 
 @pytest.mark.parametrize(

@@ -20,15 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-from railwind.analysis._config import (
-    ANGLE_RANGE_DEG,
-    SPEED_RANGE_KMH,
-    WIND_RANGE_MS,
-    SimOptions,
-    choice_tuple,
-    float_tuple,
-    seed_tuple,
-)
+from railwind.analysis._config import SimOptions, option_tuple
 from railwind.analysis.case import Case
 from railwind.errors import ParameterError, check_choice
 
@@ -82,47 +74,55 @@ class SweepGrid(SimOptions):
     limit_set: str = "paper"
     calm_at_zero_angle: bool = True
 
-    LIST_FIELDS: ClassVar[tuple[str, ...]] = (
-        "speeds_kmh", "angles_deg", "wind_speed_ms", "irregularities", "creep", "seeds", "wind_to",
-    )  # fmt: skip
+    #: The axes and the run option each one lists, in table order (the first varies slowest).
+    #: A new axis is a field above and an entry here (or both in a subclass).
+    AXES: ClassVar[dict[str, str]] = {
+        "irregularities": "irregularities",
+        "creep": "creep",
+        "angles_deg": "wind_angle_deg",
+        "wind_speed_ms": "wind_speed_ms",
+        "wind_to": "wind_to",
+        "seeds": "seed",
+        "speeds_kmh": "speed_kmh",
+    }
+    #: Axes a curve of the summary and the figures runs along (the others tell curves apart).
+    ALONG_CURVE: ClassVar[tuple[str, ...]] = ("seeds", "speeds_kmh")
+    LIST_FIELDS: ClassVar[tuple[str, ...]] = tuple(AXES)
 
     def __post_init__(self) -> None:
         from railwind import criteria
-        from railwind.physics.params import CREEP_MODELS
-        from railwind.simulation import IRREGULARITY_LEVELS
 
-        self._set("speeds_kmh", float_tuple("speeds_kmh", self.speeds_kmh, *SPEED_RANGE_KMH, "km/h"))
-        self._set("angles_deg", float_tuple("angles_deg", self.angles_deg, *ANGLE_RANGE_DEG, "deg"))
-        self._set("wind_speed_ms", float_tuple("wind_speed_ms", self.wind_speed_ms, *WIND_RANGE_MS,
-                                               "m/s"))  # fmt: skip
-        self._set("irregularities", choice_tuple("irregularities", self.irregularities,
-                                                 IRREGULARITY_LEVELS))  # fmt: skip
-        self._set("creep", choice_tuple("creep", self.creep, CREEP_MODELS))
-        self._set("seeds", seed_tuple("seeds", self.seeds))
-        self._set("wind_to", choice_tuple("wind_to", self.wind_to, (1, -1)))
+        for name, option in self.AXES.items():
+            self._set(name, option_tuple(name, getattr(self, name), option))
         check_choice("limit_set", self.limit_set, tuple(criteria.LIMIT_SETS))
         if not isinstance(self.calm_at_zero_angle, bool):
             raise ParameterError(f"calm_at_zero_angle={self.calm_at_zero_angle!r} must be true or false")
         self._validate_sim_options()
 
     def cases(self) -> list[Case]:
-        """The cases in table order (irregularities, creep, angle, wind speed, direction, seed,
-        speed), calm duplicates removed; each is :meth:`Case.canonical`."""
+        """The cases in table order (the order of :attr:`AXES`: irregularities, creep, angle,
+        wind speed, direction, seed, speed), calm duplicates removed; each is
+        :meth:`Case.canonical`."""
         out: list[Case] = []
         seen: set[str] = set()
         opts = self.sim_options()
-        for irr, creep, angle, U, wt, seed, v in itertools.product(
-            self.irregularities, self.creep, self.angles_deg, self.wind_speed_ms, self.wind_to,
-            self.seeds, self.speeds_kmh,
-        ):  # fmt: skip
-            u = 0.0 if (angle == 0.0 and self.calm_at_zero_angle) else U
-            case = Case(speed_kmh=v, wind_angle_deg=angle, wind_speed_ms=u, irregularities=irr,
-                        creep=creep, seed=seed, wind_to=wt, **opts).canonical()  # fmt: skip
+        for values in itertools.product(*(getattr(self, axis) for axis in self.AXES)):
+            run = dict(zip(self.AXES.values(), values, strict=True))
+            if run["wind_angle_deg"] == 0.0 and self.calm_at_zero_angle:
+                run["wind_speed_ms"] = 0.0
+            case = Case(**{**opts, **run}).canonical()  # an axis overrides the pass-through value
             k = case.key()
             if k not in seen:
                 seen.add(k)
                 out.append(case)
         return out
+
+    @classmethod
+    def curve_columns(cls) -> list[str]:
+        """Table columns that tell the curves of the summary apart: every axis but speed and seed,
+        the wind angle last (the summary lists the angles of one setting together)."""
+        cols = [cls.AXES[a] for a in cls.AXES if a not in cls.ALONG_CURVE and a != "angles_deg"]
+        return [*cols, "wind_angle_deg"]
 
 
 def load_grid(config: str | Path | None = None, **overrides: Any) -> SweepGrid:

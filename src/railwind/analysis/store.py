@@ -10,6 +10,17 @@ Only the driving process writes (workers return records), and each file is writt
 moment, SIGKILL included, leaves only complete case files: a resumed run trusts every file it
 finds and computes only the missing keys. The log line is appended after the file is in place,
 so it never names a case whose file is missing.
+
+A case's key (:meth:`railwind.analysis.Case.key`) hashes the case, the store schema, the code
+fingerprint (the source of physics, simulate, criteria and the row layout) and
+:func:`limit_set_key`: a limit set registered from outside the package
+(:func:`railwind.criteria.register_limit_set`) adds columns to every row, so it changes every key
+and the rows stored without it are not served. With only the built-in sets the key has no limit-set
+part and is what it was before the registry was part of it.
+
+Why keys change: the code fingerprint changes with any edit of those files (so every key after an
+upgrade of the model: a resumed sweep computes again, and the runner's message says the
+fingerprints differ); the limit-set part changes when the registered sets do.
 """
 
 from __future__ import annotations
@@ -21,6 +32,22 @@ from pathlib import Path
 from typing import Any
 
 from railwind._io import atomic_write_json
+
+
+def limit_set_key() -> dict[str, str]:
+    """The limit-set part of a case key.
+
+    Returns
+    -------
+    dict
+        ``{}`` while :data:`railwind.criteria.LIMIT_SETS` holds just the built-in sets (their code
+        is in the code fingerprint), else ``{"limit_sets": <registry fingerprint, 16 hex>}`` of
+        :func:`railwind.criteria.registry_fingerprint`.
+    """
+    from railwind import criteria
+
+    fp = criteria.registry_fingerprint()
+    return {} if fp is None else {"limit_sets": fp}
 
 
 class ResultStore:
@@ -63,6 +90,41 @@ class ResultStore:
         with open(self.log_path, "a", encoding="utf-8") as f:
             f.write(json.dumps(line) + "\n")
 
+    def explain_misses(self, cases: list, *, max_files: int = 2000) -> str | None:
+        """Why ``cases`` that are not in the store are not, if the store holds the same cases
+        under other keys: the model code, the schema, the package version or the registered limit
+        sets changed since they were computed (the key hashes them all, see
+        :func:`railwind.analysis.case.case_key`).
+
+        Returns None when nothing stored matches a missing case (new cases, or an empty store).
+        At most ``max_files`` stored records are read.
+        """
+        from railwind.analysis.case import STORE_SCHEMA, Case, code_fingerprint
+
+        have = self.keys()
+        missing = {_case_text(c): c for c in cases if c.key() not in have}
+        if not missing or not have:
+            return None
+        stale: dict[str, int] = {}
+        for key in sorted(have)[:max_files]:
+            try:
+                record = self.get(key)
+                text = _case_text(Case.from_dict(record["case"]))
+            except (OSError, ValueError, TypeError, KeyError):
+                continue  # an unreadable or foreign file explains nothing
+            if text in missing:
+                code = record.get("meta", {}).get("code")
+                reason = f"another store schema, version or limit-set registry (now schema {STORE_SCHEMA})"
+                if code != code_fingerprint():
+                    reason = f"model code {code} (now {code_fingerprint()})"
+                stale[reason] = stale.get(reason, 0) + 1
+        if not stale:
+            return None
+        parts = "; ".join(f"{n} computed with {reason}" for reason, n in stale.items())
+        n = sum(stale.values())
+        where = f"{n} of the {len(missing)} cases to compute are in {self.root} under other keys"
+        return f"{where} ({parts}): they are computed again"
+
     def log_entries(self) -> list[dict[str, Any]]:
         """Parsed ``store.log`` lines (a line cut by a kill is skipped)."""
         if not self.log_path.is_file():
@@ -74,3 +136,8 @@ class ResultStore:
             except json.JSONDecodeError:
                 continue
         return out
+
+
+def _case_text(case) -> str:
+    # the identity of a case without the code: its key fields as canonical JSON
+    return json.dumps(case.key_dict(), sort_keys=True, allow_nan=True)
