@@ -117,6 +117,14 @@ N_AERO = 5
 FASTMATH = False
 JIT = dict(cache=True, fastmath=FASTMATH, error_model="numpy")
 
+# Integer mode codes of the packed switches (the packed array is float64: decode once per call).
+CREEP_LINEAR, CREEP_NONLINEAR, CREEP_PAPER = (CREEP_CODE[k] for k in ("linear", "nonlinear", "paper"))
+CONTACT_LINEAR, CONTACT_HERTZ = CONTACT_CODE["linear_hertz"], CONTACT_CODE["hertz"]
+WIND_PAPER, WIND_RELATIVE = WIND_MODE_CODE["paper"], WIND_MODE_CODE["relative"]
+# The small per-unit and per-wheel laws below take and return scalars only and are inlined
+# into their callers (numba IR inlining), so the batched kernel can reuse them lane by lane.
+JIT_INLINE = dict(JIT, inline="always")
+
 _DEG = 180.0 / math.pi
 # the dofs tables as arrays numba can index with a loop variable
 WHEELSET_BOGIE_A = np.array(WHEELSET_BOGIE)
@@ -151,38 +159,39 @@ def aero_coefficients(angle_deg, tab):
     return cd, cl, cm
 
 
+@njit(**JIT_INLINE)
+def aero_params(p, v):
+    """The car-body parameters :func:`aero_loads` reads, from column ``v`` of a (N_PARAMS, n)
+    parameter array: wind mode, air density, wind_to sign, reference areas of C_D, C_L, C_M."""
+    return (int(p[S_WINDMODE, v]), p[P_RHO, v], p[S_WINDTO, v], p[P_AREF_D, v], p[P_AREF_L, v],
+            p[P_AREF_M, v])  # fmt: skip
+
+
 @njit(**JIT)
-def aero_loads(p, V, wind_along, wind_vert, theta_w, cos_w, sin_w, tab):
+def aero_loads(ap, V, wind_along, wind_vert, theta_w, cos_w, sin_w, tab):
     """Drag F_D [N] (+y for wind_to = +1), lift F_L [N] (+z), overturning moment M_ov [N m]
     and the yaw angle used [deg] (spec §7.2, sign rule §14.7).
 
-    ``wind_along`` is the horizontal wind speed U + u [m/s] (ramp included), ``wind_vert`` the
-    vertical turbulence w [m/s], ``theta_w`` [rad] the angle between the direction of travel and
-    the direction the wind blows to, ``cos_w``, ``sin_w`` its cosine and sine (constant over a
-    kernel call, so computed once per call).
+    ``ap`` is :func:`aero_params`; ``wind_along`` the horizontal wind speed U + u [m/s] (ramp
+    included), ``wind_vert`` the vertical turbulence w [m/s], ``theta_w`` [rad] the angle
+    between the direction of travel and the direction the wind blows to, ``cos_w``, ``sin_w``
+    its cosine and sine (constant over a kernel call, so computed once per call).
     """
-    if int(p[S_WINDMODE]) == WIND_PAPER:  # paper: wind speed only, coefficients at the wind angle
-        q = 0.5 * p[P_RHO] * (wind_along * wind_along + wind_vert * wind_vert)
+    wind_mode, rho, sgn, aref_d, aref_l, aref_m = ap
+    if wind_mode == WIND_PAPER:  # paper: wind speed only, coefficients at the wind angle
+        q = 0.5 * rho * (wind_along * wind_along + wind_vert * wind_vert)
         yaw = theta_w * _DEG
     else:  # relative wind (Bocciolone et al. 2008, EN 14067-6)
         vx = wind_along * cos_w - V
         vy = wind_along * sin_w
-        q = 0.5 * p[P_RHO] * (vx * vx + vy * vy + wind_vert * wind_vert)
+        q = 0.5 * rho * (vx * vx + vy * vy + wind_vert * wind_vert)
         yaw = math.atan2(vy, -vx) * _DEG
         if yaw < 0.0:
             yaw = -yaw
     cd, cl, cm = aero_coefficients(yaw, tab)
-    sgn = p[S_WINDTO]
-    return sgn * q * cd * p[P_AREF_D], q * cl * p[P_AREF_L], sgn * q * cm * p[P_AREF_M], yaw
+    return sgn * q * cd * aref_d, q * cl * aref_l, sgn * q * cm * aref_m, yaw
 
 
-# Integer mode codes of the packed switches (the packed array is float64: decode once per call).
-CREEP_LINEAR, CREEP_NONLINEAR, CREEP_PAPER = (CREEP_CODE[k] for k in ("linear", "nonlinear", "paper"))
-CONTACT_LINEAR, CONTACT_HERTZ = CONTACT_CODE["linear_hertz"], CONTACT_CODE["hertz"]
-WIND_PAPER, WIND_RELATIVE = WIND_MODE_CODE["paper"], WIND_MODE_CODE["relative"]
-# The small per-unit and per-wheel laws below take and return scalars only and are inlined
-# into their callers (numba IR inlining), so the batched kernel can reuse them lane by lane.
-JIT_INLINE = dict(JIT, inline="always")
 
 
 @njit(**JIT_INLINE)
@@ -386,12 +395,14 @@ def wheel_creep(sk, e, pswd, xi_y, inv_v, lam_r0, a, kappa, V, f11, f12, f22, f3
 
 
 @njit(**JIT_INLINE)
-def contact_params(p):
-    """The wheel-rail parameters :func:`wheelset_loads` reads, as one tuple: r0, a, lambda, mu,
-    f11, f12, f22, f33, delta0, C_H, P_s, K_rz, C_rz, k_f, delta_f, creep-vertical switch, I_wy."""
+def contact_params(p, v):
+    """The wheel-rail parameters :func:`wheelset_loads` reads, from column ``v`` of a
+    (N_PARAMS, n) parameter array, as one tuple: r0, a, lambda, mu, f11, f12, f22, f33, delta0,
+    C_H, P_s, K_rz, C_rz, k_f, delta_f, creep-vertical switch, I_wy."""
     return (
-        p[P_R0], p[P_A], p[P_LAM], p[P_MU], p[P_F11], p[P_F12], p[P_F22], p[P_F33], p[P_DELTA0],
-        p[P_CH], p[P_PS], p[P_KRZ], p[P_CRZ], p[P_KF], p[P_DF], p[S_CREEPV], p[P_IWY],
+        p[P_R0, v], p[P_A, v], p[P_LAM, v], p[P_MU, v], p[P_F11, v], p[P_F12, v], p[P_F22, v],
+        p[P_F33, v], p[P_DELTA0, v], p[P_CH, v], p[P_PS, v], p[P_KRZ, v], p[P_CRZ, v], p[P_KF, v],
+        p[P_DF, v], p[S_CREEPV, v], p[P_IWY, v],
     )  # fmt: skip
 
 
@@ -626,7 +637,8 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slo
     rs = work[WORK_RS : WORK_RS + 4]
     s_car = s_car0 + V * (t - t0)
     mw = p[P_MW]
-    cp = contact_params(p)
+    p2 = p.reshape((p.shape[0], 1))  # the (N_PARAMS, n) form the tuple builders read
+    cp = contact_params(p2, 0)
     kin = (V, kappa, inv_v, inv_r0, lam_r0, ps_krz)
     for iw in range(4):
         b = W0 + 4 * iw
@@ -658,7 +670,7 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slo
         gf[it + BZ] -= mt * g_n
     mc = p[P_MC]
     ua, uv = wind_sample(t, wind_t0, wind_dt, wind_along, wind_vert)
-    fd, fl_, mov, yaw = aero_loads(p, V, ua, uv, theta_w, cos_w, sin_w, aero_tab)
+    fd, fl_, mov, yaw = aero_loads(aero_params(p2, 0), V, ua, uv, theta_w, cos_w, sin_w, aero_tab)
     aero_out[A_FD] = fd
     aero_out[A_FL] = fl_
     aero_out[A_MOV] = mov
