@@ -75,6 +75,7 @@ from railwind.physics.equations import (
     W_Q,
     WIND_PAPER,
     _point,
+    aero_hermite,
     bump_stop_force,
     call_constants,
     unit_loads,
@@ -285,15 +286,7 @@ def _aero_coefficients_lane(ang, k, tab):
     n = tab.shape[1]
     below = ang <= tab[0, 0]
     above = ang >= tab[0, n - 1]
-    h = tab[0, k + 1] - tab[0, k]
-    f = (ang - tab[0, k]) / h
-    h00 = (1.0 + 2.0 * f) * (1.0 - f) * (1.0 - f)
-    h10 = f * (1.0 - f) * (1.0 - f) * h
-    h01 = f * f * (3.0 - 2.0 * f)
-    h11 = f * f * (f - 1.0) * h
-    cd = h00 * tab[1, k] + h10 * tab[4, k] + h01 * tab[1, k + 1] + h11 * tab[4, k + 1]
-    cl = h00 * tab[2, k] + h10 * tab[5, k] + h01 * tab[2, k + 1] + h11 * tab[5, k + 1]
-    cm = h00 * tab[3, k] + h10 * tab[6, k] + h01 * tab[3, k + 1] + h11 * tab[6, k + 1]
+    cd, cl, cm = aero_hermite(ang, k, tab)
     cd = tab[1, 0] if below else (tab[1, n - 1] if above else cd)
     cl = tab[2, 0] if below else (tab[2, n - 1] if above else cl)
     cm = tab[3, 0] if below else (tab[3, n - 1] if above else cm)

@@ -147,6 +147,13 @@ def aero_coefficients(angle_deg, tab):
     k = 0
     while tab[0, k + 1] < angle_deg:
         k += 1
+    return aero_hermite(angle_deg, k, tab)
+
+
+@njit(**JIT_INLINE)
+def aero_hermite(angle_deg, k, tab):
+    """C_D, C_L, C_M at ``angle_deg`` inside table interval ``k`` (cubic Hermite, PCHIP node
+    slopes); shared with the batched kernel, which finds ``k`` by counting."""
     h = tab[0, k + 1] - tab[0, k]
     f = (angle_deg - tab[0, k]) / h
     h00 = (1.0 + 2.0 * f) * (1.0 - f) * (1.0 - f)
