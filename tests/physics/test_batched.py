@@ -134,3 +134,20 @@ def test_hot_loop_uses_packed_vector_instructions():
 
     counts = batched.packed_instruction_counts(batched.batch_contact)
     assert counts["packed"] >= 100, counts
+
+
+def _advance_in_child(_):
+    profiles: dict = {}
+    sims = [_lane(i, profiles) for i in (0, 1)]
+    BatchSimulator(sims, threads=2).advance(50, 30.0, KAPPA, CANT)
+    return sims[0].x.tobytes()
+
+
+def test_fork_after_threaded_batch_is_safe():
+    # ecosystem notes: numba's OpenMP layer kills a child forked after it ran; the batched
+    # kernel uses a thread pool over GIL-free calls instead, created anew in each process.
+    import multiprocessing
+
+    expected = _advance_in_child(0)  # the parent runs its threads first
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        assert pool.map(_advance_in_child, [0])[0] == expected
