@@ -18,6 +18,8 @@ from railwind.envs import registration as _registration
 
 __all__ = [
     "SpeedAdvisoryEnv",
+    "SpeedAdvisoryV1Env",
+    "hindsight_oracle",
     "AdversarialWindEnv",
     "AdversarialWindWrapper",
     "ProtagonistWrapper",
@@ -31,6 +33,8 @@ __all__ = [
 _LAZY = {
     "SpeedAdvisoryEnv": "railwind.envs.speed_advisory",
     "load_scenario": "railwind.envs.speed_advisory",
+    "SpeedAdvisoryV1Env": "railwind.envs.speed_advisory_v1",
+    "hindsight_oracle": "railwind.envs.oracle",
     "AdversarialWindEnv": "railwind.envs.adversarial_wind",
     "AdversarialWindWrapper": "railwind.envs.adversarial_wind",
     "ProtagonistWrapper": "railwind.envs.adversarial_wind",

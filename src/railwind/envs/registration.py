@@ -17,13 +17,21 @@ from __future__ import annotations
 
 import threading
 
-__all__ = ["ENV_IDS", "VECTOR_ENTRY_POINTS", "register_envs", "register_if_available"]
+__all__ = ["ENV_IDS", "ENV_KWARGS", "VECTOR_ENTRY_POINTS", "register_envs", "register_if_available"]
 
 #: id -> entry point of the single env
 ENV_IDS: dict[str, str] = {
     "railwind/SpeedAdvisory-v0": "railwind.envs.speed_advisory:SpeedAdvisoryEnv",
     "railwind/AdversarialWind-v0": "railwind.envs.adversarial_wind:AdversarialWindEnv",
+    "railwind/SpeedAdvisory-v1": "railwind.envs.speed_advisory_v1:SpeedAdvisoryV1Env",
+    # SpeedAdvisory-v1 at a fixed level (Safety-Gymnasium names its levels the same way)
+    "railwind/SpeedAdvisoryL0-v1": "railwind.envs.speed_advisory_v1:SpeedAdvisoryV1Env",
+    "railwind/SpeedAdvisoryL1-v1": "railwind.envs.speed_advisory_v1:SpeedAdvisoryV1Env",
+    "railwind/SpeedAdvisoryL2-v1": "railwind.envs.speed_advisory_v1:SpeedAdvisoryV1Env",
 }
+
+#: id -> keyword arguments the id fixes (``gymnasium.register(kwargs=...)``)
+ENV_KWARGS: dict[str, dict] = {f"railwind/SpeedAdvisoryL{n}-v1": {"level": n} for n in range(3)}
 
 #: id -> entry point of a native vector env (``gymnasium.make_vec(..., "vector_entry_point")``)
 VECTOR_ENTRY_POINTS: dict[str, str] = {}
@@ -44,6 +52,7 @@ def register_envs() -> None:
                         id=name,
                         entry_point=entry_point,
                         vector_entry_point=VECTOR_ENTRY_POINTS.get(env_id),
+                        kwargs=dict(ENV_KWARGS.get(env_id, {})),
                     )
 
 
