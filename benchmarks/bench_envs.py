@@ -9,9 +9,14 @@ irregularities, nonlinear creep, 0.1 s control step = 200 RK4 steps of 5e-4 s):
 2. a vector of envs: SB3 ``SubprocVecEnv`` (forkserver workers) and gymnasium ``AsyncVectorEnv``
    (spawned workers), total env steps per second and simulated seconds per wall second;
 3. a short PPO run (SB3 defaults, one env in a ``DummyVecEnv``): the share of the wall time spent
-   inside ``env.step``/``env.reset`` (goal: < 50 %).
+   inside ``env.step``/``env.reset`` (goal: < 50 %);
+4. ``railwind/SpeedAdvisory-v1`` at its default 1 s control step (2000 RK4 steps): the time of
+   ``env.step`` against the bare RK4 work of the very same steps (each step's
+   ``Simulator.advance`` call replayed from its recorded state, wind and operating point),
+   interleaved repeats, medians (goal: <= 1.15x).
 
-Run: ``python benchmarks/bench_envs.py`` (about 2 minutes; ``--quick`` for a smoke run).
+Run: ``python benchmarks/bench_envs.py`` (about 3 minutes; ``--quick`` for a smoke run;
+``--only v1`` for part 4 alone).
 """
 
 from __future__ import annotations
@@ -157,6 +162,59 @@ def ppo_share(total_timesteps: int, repeats: int, torch_threads: int | None) -> 
             "repeats": repeats, "torch_threads": torch.get_num_threads()}  # fmt: skip
 
 
+def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
+    """Per level: median over interleaved repeats of (env.step time) / (bare advance time) of
+    one episode at a constant 80 km/h advice (approach, exposed section, all of it)."""
+    import gymnasium as gym
+
+    import railwind.envs  # noqa: F401
+
+    out = {}
+    for level in levels:
+        env = gym.make("railwind/SpeedAdvisory-v1", level=level).unwrapped
+        action = env.action_for_speed(80.0)
+        ratios, env_ms, kernel_ms = [], [], []
+        for r in range(repeats + 1):  # repeat 0 warms up (numba cache load, first allocations)
+            env.reset(seed=r)
+            sim = env.sim
+            real_advance, calls = sim.advance, []
+
+            def recording(n, v, kappa, cant, _adv=real_advance, _sim=sim, calls=calls, **kw):
+                calls.append((_sim.x.copy(), _sim.t_s, _sim.s_m, _sim.wind, _sim.wind_to, n, v,
+                              kappa, cant, kw))  # fmt: skip
+                return _adv(n, v, kappa, cant, **kw)
+
+            sim.advance = recording
+            t_env, done = 0.0, False
+            while not done:
+                t0 = time.perf_counter()
+                *_, te, tr, _ = env.step(action)
+                t_env += time.perf_counter() - t0
+                done = te or tr
+            # the copies in `recording` are not env work: time them alone and take them off
+            t0 = time.perf_counter()
+            for c in calls:
+                c[0].copy()
+            t_copy = time.perf_counter() - t0
+            del sim.advance
+            t_kernel = 0.0
+            for x, t_s, s_m, wind, wind_to, n, v, kappa, cant, kw in calls:
+                sim.x, sim.t_s, sim.s_m, sim.wind, sim.wind_to = x.copy(), t_s, s_m, wind, wind_to
+                t0 = time.perf_counter()
+                sim.advance(n, v, kappa, cant, **kw)
+                t_kernel += time.perf_counter() - t0
+            if r == 0:
+                continue
+            ratios.append((t_env - t_copy) / t_kernel)
+            env_ms.append((t_env - t_copy) / len(calls) * 1e3)
+            kernel_ms.append(t_kernel / len(calls) * 1e3)
+        out[f"level{level}"] = {"ratio": statistics.median(ratios), "ratios": ratios,
+                                "env_ms_per_step": statistics.median(env_ms),
+                                "kernel_ms_per_step": statistics.median(kernel_ms),
+                                "steps_per_episode": len(calls), "repeats": repeats}  # fmt: skip
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="tiny budget (smoke run)")
@@ -167,10 +225,25 @@ def main() -> None:
         default=None,
         help="torch threads of the PPO learner (default: torch's own choice)",
     )
+    ap.add_argument("--only", choices=("v1",), help="run one part only")
     args = ap.parse_args()
     steps, repeats, ppo_steps, ppo_rep = (50, 2, 256, 1) if args.quick else (600, 5, 4096, 3)
+    res = {}
+    if args.only != "v1":
+        _v0_parts(res, steps, repeats, ppo_steps, ppo_rep, args)
+    res["v1"] = v1_overhead(2 if args.quick else 5)
+    for level, f in res["v1"].items():
+        print(f"SpeedAdvisory-v1 {level}: env.step {f['env_ms_per_step']:.2f} ms, bare RK4 "
+              f"{f['kernel_ms_per_step']:.2f} ms per 1 s step ({f['steps_per_episode']} steps/episode): "
+              f"ratio {f['ratio']:.4f} (goal <= 1.15)")  # fmt: skip
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+
+
+def _v0_parts(res: dict, steps: int, repeats: int, ppo_steps: int, ppo_rep: int, args) -> None:
     n_envs = max(2, os.cpu_count() or 2)
-    res = {"single": single_env(steps, repeats)}
+    res["single"] = single_env(steps, repeats)
     s = res["single"]
     print(
         f"one env      : {s['env_steps_per_s']:7.0f} steps/s = "
@@ -197,9 +270,6 @@ def main() -> None:
         f"{p['ppo_steps_per_s']:.0f} steps/s; simulator share {100 * p['env_share']:.1f} % "
         "(goal < 50 %)"
     )
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(res, f, indent=2)
 
 
 if __name__ == "__main__":

@@ -42,17 +42,26 @@ def cmd_cwc(a: argparse.Namespace) -> None:
 
 
 def cmd_oracle(a: argparse.Namespace) -> None:
+    """The oracle in blocks of ``--block`` seeds, appended to the CSV (resumable: seeds already
+    in it are skipped), so a long run can be read while it goes."""
+    import pandas as pd
+
     from railwind.envs.oracle import hindsight_oracle
 
-    t = time.perf_counter()
-    seeds = range(a.seeds[0], a.seeds[1])
-    kw = {"terminate_on_violation": True} if a.search == "fastest" else {}
-    df = hindsight_oracle("railwind/SpeedAdvisory-v1", seeds, search=a.search, n_workers=a.workers,
-                          level=a.level, **kw)  # fmt: skip
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out, index=False)
-    _stamp(out, time.perf_counter() - t)
+    done = set(pd.read_csv(out)["seed"]) if out.exists() else set()
+    todo = [s for s in range(a.seeds[0], a.seeds[1]) if s not in done]
+    kw = {"terminate_on_violation": True} if a.search == "fastest" else {}
+    t = time.perf_counter()
+    for i in range(0, len(todo), a.block):
+        df = hindsight_oracle("railwind/SpeedAdvisory-v1", todo[i : i + a.block], search=a.search,
+                              n_workers=a.workers, level=a.level, **kw)  # fmt: skip
+        df.to_csv(out, mode="a", header=not out.exists(), index=False)
+        print(f"{len(done) + i + len(df)} seeds, {time.perf_counter() - t:.0f} s", flush=True)
+    df = pd.read_csv(out)
+    prev = json.loads(out.with_suffix(".json").read_text()) if out.with_suffix(".json").exists() else {}
+    _stamp(out, prev.get("wall_s", 0.0) + time.perf_counter() - t, {"seeds": len(df)})
     print(df["best_action"].value_counts(normalize=True).to_string())
     print("feasible", df["feasible"].mean(), "mean best trip", df["best_trip_time_s"].mean())
 
@@ -72,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     o.add_argument("--seeds", type=int, nargs=2, default=[100000, 100500])
     o.add_argument("--search", default="fastest")
     o.add_argument("--workers", type=int, default=1)
+    o.add_argument("--block", type=int, default=25)
     o.add_argument("--out", default=None)
     a = p.parse_args(argv)
     if a.cmd == "oracle" and a.out is None:
