@@ -66,6 +66,166 @@ def cmd_oracle(a: argparse.Namespace) -> None:
     print("feasible", df["feasible"].mean(), "mean best trip", df["best_trip_time_s"].mean())
 
 
+def _first_obs(level: int, seeds: list[int]) -> dict[int, tuple[float, float, str]]:
+    """Per seed, what the CWC rule reads at the reset: mean wind [m/s], direction [deg], load."""
+    import gymnasium as gym
+    import numpy as np
+
+    import railwind.envs  # noqa: F401
+
+    env = gym.make("railwind/SpeedAdvisory-v1", level=level)
+    names = env.unwrapped.observation_names
+    out = {}
+    for s in seeds:
+        obs, _ = env.reset(seed=s)
+        d = float(np.degrees(np.arctan2(obs[names.index("wind_dir_sin")], obs[names.index("wind_dir_cos")])))
+        out[s] = (float(obs[names.index("wind_mean")]) * 30.0, d,
+                  "loaded" if obs[names.index("loaded")] > 0.5 else "empty")  # fmt: skip
+    return out
+
+
+def trip_time_of(speed_kmh: float | None) -> float:
+    """Trip time [s] of a constant advice (the ATO's speed profile does not depend on the wind;
+    None: the hold)."""
+    import gymnasium as gym
+
+    import railwind.envs  # noqa: F401
+    from railwind.envs.oracle import rollout_constant
+
+    env = gym.make("railwind/SpeedAdvisory-v1", level=0, wind_speed_ms=0.0).unwrapped
+    a = env.action_for_speed(speed_kmh) if speed_kmh is not None else [-1.0]
+    import numpy as np
+
+    return rollout_constant(env, 0, np.asarray(a, dtype=np.float32))["trip_time_s"]
+
+
+def cmd_gap(a: argparse.Namespace) -> None:
+    """The CWC rule at each margin against the oracle on the oracle's seeds. A rule's advice is
+    one constant action (a grid speed or the hold) per seed, so its verdict is that of the
+    oracle's replay at the same speed where the oracle ran it (speeds at or above the best) and
+    a new replay otherwise (cached in ``--cache``)."""
+    import gymnasium as gym
+    import numpy as np
+    import pandas as pd
+
+    import railwind.envs  # noqa: F401
+    from railwind.envs.oracle import rollout_constant, speed_column
+    from railwind.envs.rules import CWCRule
+
+    t = time.perf_counter()
+    orc = pd.read_csv(a.oracle).set_index("seed")
+    seeds = list(orc.index)
+    first = _first_obs(a.level, seeds)
+    margins = [round(m, 3) for m in np.arange(0.0, a.max_margin + 1e-9, a.step)]
+    cache_p = Path(a.cache)
+    cache = (
+        pd.read_csv(cache_p) if cache_p.exists() else pd.DataFrame(columns=["seed", "speed_kmh", "violated"])
+    )
+    known = {(int(r.seed), float(r.speed_kmh)): bool(r.violated) for r in cache.itertuples()}
+    env = gym.make("railwind/SpeedAdvisory-v1", level=a.level, terminate_on_violation=True).unwrapped
+    trip = {}
+    rows = []
+    for m in margins:
+        rule = CWCRule(a.table, margin=m)
+        viol, times, holds = [], [], 0
+        for s in seeds:
+            v = rule.restriction_kmh(*first[s])
+            if v is None:
+                holds += 1
+                viol.append(False)
+                times.append(trip.setdefault(None, trip_time_of(None)))
+                continue
+            worst = orc.loc[s, speed_column(v)]
+            if np.isfinite(worst):
+                # the oracle's replay at this speed (any unsafe outcome reads >= the limit)
+                bad = bool(worst >= 0.8)
+            elif (s, v) in known:
+                bad = known[(s, v)]
+            else:
+                bad = rollout_constant(env, s, env.action_for_speed(v))["violated"]
+                known[(s, v)] = bad
+                pd.DataFrame([{"seed": s, "speed_kmh": v, "violated": bad}]).to_csv(
+                    cache_p, mode="a", header=not cache_p.exists(), index=False
+                )
+            viol.append(bad)
+            times.append(trip.setdefault(v, trip_time_of(v)))
+        rows.append(
+            {
+                "margin": m,
+                "violations": int(sum(viol)),
+                "violation_rate": float(np.mean(viol)),
+                "mean_trip_time_s": float(np.mean(times)),
+                "holds": holds,
+            }
+        )
+    res = pd.DataFrame(rows)
+    out = Path(a.out)
+    res.to_csv(out, index=False)
+    ok = res[res["violation_rate"] <= a.max_rate]
+    best = ok.loc[ok["mean_trip_time_s"].idxmin()] if len(ok) else None
+    o_mean = float(orc["best_trip_time_s"].mean())
+    extra = {"oracle_mean_trip_time_s": o_mean, "seeds": len(seeds)}
+    if best is not None:
+        extra.update(
+            rule_margin=float(best["margin"]),
+            rule_mean_trip_time_s=float(best["mean_trip_time_s"]),
+            rule_violation_rate=float(best["violation_rate"]),
+            oracle_shorter_by=1.0 - o_mean / float(best["mean_trip_time_s"]),
+        )
+    _stamp(out, time.perf_counter() - t, extra)
+    print(res.to_string())
+    print(json.dumps(extra, indent=2))
+
+
+def cmd_rule(a: argparse.Namespace) -> None:
+    """Rollouts of the CWC rule policy (as an agent would run it) on the seeds; per-episode CSV."""
+    import gymnasium as gym
+    import pandas as pd
+    from scipy.stats import binomtest
+
+    import railwind.envs  # noqa: F401
+    from railwind.envs.rules import CWCRule, CWCRulePolicy
+
+    t = time.perf_counter()
+    env = gym.make("railwind/SpeedAdvisory-v1", level=a.level)
+    policy = CWCRulePolicy(CWCRule(a.table, margin=a.margin))
+    rows = []
+    for s in range(a.seeds[0], a.seeds[1]):
+        obs, info = env.reset(seed=s)
+        policy.reset()
+        while True:
+            obs, _, term, trunc, info = env.step(policy(obs, env))
+            if term or trunc:
+                break
+        rows.append(
+            {
+                "seed": s,
+                "posted_kmh": policy.posted_kmh,
+                "violated": info["violated"],
+                "worst_index": info["worst_index"],
+                "trip_time_s": info["trip_time_s"],
+                "outcome": info["outcome"],
+                "load": info["load"],
+                "wind_mean_ms": info["wind_mean_ms"],
+            }
+        )
+    df = pd.DataFrame(rows)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out, index=False)
+    k, n = int(df["violated"].sum()), len(df)
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+    extra = {
+        "episodes": n,
+        "violations": k,
+        "clopper_pearson_upper_95": ci.high,
+        "mean_trip_time_s": float(df["trip_time_s"].mean()),
+        "margin": a.margin,
+    }
+    _stamp(out, time.perf_counter() - t, extra)
+    print(json.dumps(extra, indent=2))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -83,10 +243,27 @@ def main(argv: list[str] | None = None) -> int:
     o.add_argument("--workers", type=int, default=1)
     o.add_argument("--block", type=int, default=25)
     o.add_argument("--out", default=None)
+    g = sub.add_parser("gap")
+    g.add_argument("--oracle", default=str(OUT / "oracle_level1.csv"))
+    g.add_argument("--level", type=int, default=1)
+    g.add_argument("--table", default=None, help="CWC CSV (default: the committed one)")
+    g.add_argument("--max-margin", type=float, default=1.5)
+    g.add_argument("--step", type=float, default=0.05)
+    g.add_argument("--max-rate", type=float, default=0.01)
+    g.add_argument("--cache", default=str(OUT / "rule_replays_level1.csv"))
+    g.add_argument("--out", default=str(OUT / "gap_level1.csv"))
+    r = sub.add_parser("rule")
+    r.add_argument("--level", type=int, default=0)
+    r.add_argument("--margin", type=float, default=0.1)
+    r.add_argument("--table", default=None)
+    r.add_argument("--seeds", type=int, nargs=2, default=[100000, 100500])
+    r.add_argument("--out", default=None)
     a = p.parse_args(argv)
+    if a.cmd == "rule" and a.out is None:
+        a.out = str(OUT / f"rule_level{a.level}_margin{a.margin:g}.csv")
     if a.cmd == "oracle" and a.out is None:
         a.out = str(OUT / f"oracle_level{a.level}.csv")
-    {"cwc": cmd_cwc, "oracle": cmd_oracle}[a.cmd](a)
+    {"cwc": cmd_cwc, "oracle": cmd_oracle, "gap": cmd_gap, "rule": cmd_rule}[a.cmd](a)
     return 0
 
 

@@ -229,3 +229,46 @@ def test_hindsight_oracle_row_is_consistent_with_its_replays():
     assert row["worst_120"] >= 0.8 > row["worst_40"] and row["worst_hold"] < 0.8
     assert row["feasible"] and row["best_action"] == "40" and row["best_speed_kmh"] == 40.0
     assert 60.0 < row["best_trip_time_s"] <= 100.0
+
+
+def _synthetic_cwc():
+    import pandas as pd
+
+    rows = []
+    for load, base in (("empty", 20.0), ("loaded", 30.0)):
+        for d in (-120.0, -90.0, -60.0, 60.0, 90.0, 120.0):
+            for v in np.arange(40.0, 121.0, 10.0):
+                # weaker at 90 deg and at speed, stronger from the left (d > 0) than the right
+                u = base - 0.1 * v - (4.0 if abs(d) == 90.0 else 0.0) + (1.0 if d > 0 else 0.0)
+                rows.append({"load": load, "direction_deg": d, "speed_kmh": v, "u_crit_ms": u})
+    return pd.DataFrame(rows)
+
+
+def test_cwc_rule_posts_the_fastest_grid_speed_with_the_margin_or_holds():
+    from railwind.envs.rules import CWCRule
+
+    rule = CWCRule(_synthetic_cwc(), margin=0.1)
+    # empty, 90 deg to the left: U_crit(V) = 17 - 0.1 V; need 1.1 * 8 = 8.8 -> V <= 82 -> 80
+    assert rule.restriction_kmh(8.0, 90.0, "empty") == 80.0
+    # 75 deg: halfway between 60 (U_crit 21 - 0.1 V) and 90: 19 - 0.1 V >= 8.8 -> 100
+    assert rule.restriction_kmh(8.0, 75.0, "empty") == 100.0
+    assert rule.restriction_kmh(8.0, -90.0, "empty") == 70.0  # right side: 16 - 0.1 V
+    assert rule.restriction_kmh(8.0, 90.0, "loaded") == 120.0
+    assert rule.restriction_kmh(12.0, 90.0, "empty") is None  # 13.2 > U_crit(40) = 13: hold
+    assert CWCRule(_synthetic_cwc(), margin=0.0).restriction_kmh(12.0, 90.0, "empty") == 50.0
+    with pytest.raises(ParameterError, match="margin"):
+        CWCRule(_synthetic_cwc(), margin=-0.1)
+
+
+def test_cwc_rule_policy_keeps_the_restriction_posted_at_the_reset():
+    from railwind.envs.rules import CWCRule, CWCRulePolicy
+
+    env = gym.make(ENV_ID, level=1, wind_speed_ms=8.0, wind_direction_deg=90.0, load="empty")
+    policy = CWCRulePolicy(CWCRule(_synthetic_cwc(), margin=0.1))
+    obs, _ = env.reset(seed=0)
+    actions = []
+    for _ in range(3):
+        actions.append(policy(obs, env))
+        obs, *_ = env.step(actions[-1])
+    assert policy.posted_kmh in (70.0, 80.0)  # 8 m/s measured with 0.5 m/s noise
+    assert all(np.array_equal(a, env.unwrapped.action_for_speed(policy.posted_kmh)) for a in actions)
