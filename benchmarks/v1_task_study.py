@@ -226,6 +226,26 @@ def cmd_rule(a: argparse.Namespace) -> None:
     print(json.dumps(extra, indent=2))
 
 
+def cmd_report(a: argparse.Namespace) -> None:
+    """Markdown tables of the results in ``docs/v1-study/`` (pasted into docs/envs.md)."""
+    import pandas as pd
+
+    for level in (1, 2):
+        p = OUT / f"oracle_level{level}.csv"
+        if not p.exists():
+            continue
+        df = pd.read_csv(p)
+        n = len(df)
+        order = [c[len("worst_"):] for c in df.columns if c.startswith("worst_") and c != "worst_hold"]
+        frac = df["best_action"].astype(str).value_counts()
+        cells = [f"{100 * frac.get(k, 0) / n:.1f} %" for k in [*order, "hold"]]
+        print(f"level {level}, {n} seeds: feasible {df['feasible'].mean():.3f}; mean best trip time "
+              f"{df['best_trip_time_s'].mean():.1f} s")
+        print("| " + " | ".join([f"{k} km/h" for k in order] + ["hold"]) + " |")
+        print("|" + "---|" * (len(order) + 1))
+        print("| " + " | ".join(cells) + " |")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -258,12 +278,13 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--table", default=None)
     r.add_argument("--seeds", type=int, nargs=2, default=[100000, 100500])
     r.add_argument("--out", default=None)
+    sub.add_parser("report")
     a = p.parse_args(argv)
     if a.cmd == "rule" and a.out is None:
         a.out = str(OUT / f"rule_level{a.level}_margin{a.margin:g}.csv")
     if a.cmd == "oracle" and a.out is None:
         a.out = str(OUT / f"oracle_level{a.level}.csv")
-    {"cwc": cmd_cwc, "oracle": cmd_oracle, "gap": cmd_gap, "rule": cmd_rule}[a.cmd](a)
+    {"cwc": cmd_cwc, "oracle": cmd_oracle, "gap": cmd_gap, "rule": cmd_rule, "report": cmd_report}[a.cmd](a)
     return 0
 
 

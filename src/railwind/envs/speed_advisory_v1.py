@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from railwind.envs._indices import IndexStream
+from railwind.criteria.streaming import IndexStream
 from railwind.envs.config import Field, choice, integer, number, number_list, optional, resolve_config
 from railwind.envs.route import Route, load_route, route_from_dict
 from railwind.envs.speed_advisory import (
