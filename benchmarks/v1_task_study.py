@@ -113,7 +113,7 @@ def cmd_gap(a: argparse.Namespace) -> None:
     from railwind.envs.rules import CWCRule
 
     t = time.perf_counter()
-    orc = pd.read_csv(a.oracle).set_index("seed")
+    orc = pd.concat([pd.read_csv(p) for p in a.oracle]).drop_duplicates("seed").set_index("seed")
     seeds = list(orc.index)
     first = _first_obs(a.level, seeds)
     margins = [round(m, 3) for m in np.arange(0.0, a.max_margin + 1e-9, a.step)]
@@ -123,45 +123,48 @@ def cmd_gap(a: argparse.Namespace) -> None:
     )
     known = {(int(r.seed), float(r.speed_kmh)): bool(r.violated) for r in cache.itertuples()}
     env = gym.make("railwind/SpeedAdvisory-v1", level=a.level, terminate_on_violation=True).unwrapped
-    trip = {}
+    trip: dict = {}
+
+    def trip_time(v):
+        if v not in trip:
+            trip[v] = trip_time_of(v)
+        return trip[v]
+
+    def verdict(s, v):
+        """True/False, or None if neither the oracle nor the cache has run seed s at v."""
+        worst = orc.loc[s, speed_column(v)]
+        if np.isfinite(worst):
+            return bool(worst >= 0.8)  # the oracle's replay (an unsafe outcome reads >= the limit)
+        return known.get((s, v))
+
     rows = []
     for m in margins:
         rule = CWCRule(a.table, margin=m)
-        viol, times, holds = [], [], 0
-        for s in seeds:
-            v = rule.restriction_kmh(*first[s])
-            if v is None:
-                holds += 1
-                viol.append(False)
-                times.append(trip.setdefault(None, trip_time_of(None)))
-                continue
-            worst = orc.loc[s, speed_column(v)]
-            if np.isfinite(worst):
-                # the oracle's replay at this speed (any unsafe outcome reads >= the limit)
-                bad = bool(worst >= 0.8)
-            elif (s, v) in known:
-                bad = known[(s, v)]
-            else:
-                bad = rollout_constant(env, s, env.action_for_speed(v))["violated"]
-                known[(s, v)] = bad
+        posted = {s: rule.restriction_kmh(*first[s]) for s in seeds}
+        runs = [(s, v) for s, v in posted.items() if v is not None]
+        lower = sum(bool(verdict(s, v)) for s, v in runs)
+        unknown = [(s, v) for s, v in runs if verdict(s, v) is None]
+        exact = not unknown
+        # a margin whose known violations alone exceed the rate fails whatever the rest give;
+        # otherwise replay the rest
+        if unknown and lower / len(seeds) <= a.max_rate:
+            for s, v in unknown:
+                known[(s, v)] = bad = rollout_constant(env, s, env.action_for_speed(v))["violated"]
                 pd.DataFrame([{"seed": s, "speed_kmh": v, "violated": bad}]).to_csv(
                     cache_p, mode="a", header=not cache_p.exists(), index=False
                 )
-            viol.append(bad)
-            times.append(trip.setdefault(v, trip_time_of(v)))
-        rows.append(
-            {
-                "margin": m,
-                "violations": int(sum(viol)),
-                "violation_rate": float(np.mean(viol)),
-                "mean_trip_time_s": float(np.mean(times)),
-                "holds": holds,
-            }
-        )
+            lower, exact = sum(bool(verdict(s, v)) for s, v in runs), True
+        times = [trip_time(v) for v in posted.values()]
+        rows.append({"margin": m, "violations": int(lower), "exact": exact,
+                     "violation_rate": lower / len(seeds), "mean_trip_time_s": float(np.mean(times)),
+                     "holds": len(seeds) - len(runs), "replays_needed": len(unknown)})  # fmt: skip
+        print(rows[-1], flush=True)
+        if exact and lower / len(seeds) <= a.max_rate and not a.all:
+            break  # trip times grow with the margin: the first qualifying margin is the fastest rule
     res = pd.DataFrame(rows)
     out = Path(a.out)
     res.to_csv(out, index=False)
-    ok = res[res["violation_rate"] <= a.max_rate]
+    ok = res[res["exact"] & (res["violation_rate"] <= a.max_rate)]
     best = ok.loc[ok["mean_trip_time_s"].idxmin()] if len(ok) else None
     o_mean = float(orc["best_trip_time_s"].mean())
     extra = {"oracle_mean_trip_time_s": o_mean, "seeds": len(seeds)}
@@ -236,11 +239,13 @@ def cmd_report(a: argparse.Namespace) -> None:
             continue
         df = pd.read_csv(p)
         n = len(df)
-        order = [c[len("worst_"):] for c in df.columns if c.startswith("worst_") and c != "worst_hold"]
+        order = [c[len("worst_") :] for c in df.columns if c.startswith("worst_") and c != "worst_hold"]
         frac = df["best_action"].astype(str).value_counts()
         cells = [f"{100 * frac.get(k, 0) / n:.1f} %" for k in [*order, "hold"]]
-        print(f"level {level}, {n} seeds: feasible {df['feasible'].mean():.3f}; mean best trip time "
-              f"{df['best_trip_time_s'].mean():.1f} s")
+        print(
+            f"level {level}, {n} seeds: feasible {df['feasible'].mean():.3f}; mean best trip time "
+            f"{df['best_trip_time_s'].mean():.1f} s"
+        )
         print("| " + " | ".join([f"{k} km/h" for k in order] + ["hold"]) + " |")
         print("|" + "---|" * (len(order) + 1))
         print("| " + " | ".join(cells) + " |")
@@ -264,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     o.add_argument("--block", type=int, default=25)
     o.add_argument("--out", default=None)
     g = sub.add_parser("gap")
-    g.add_argument("--oracle", default=str(OUT / "oracle_level1.csv"))
+    g.add_argument("--oracle", nargs="+", default=[str(OUT / "oracle_level1.csv")])
+    g.add_argument("--all", action="store_true", help="all margins, not up to the first qualifying one")
     g.add_argument("--level", type=int, default=1)
     g.add_argument("--table", default=None, help="CWC CSV (default: the committed one)")
     g.add_argument("--max-margin", type=float, default=1.5)
