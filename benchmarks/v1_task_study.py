@@ -237,18 +237,23 @@ def cmd_report(a: argparse.Namespace) -> None:
         p = OUT / f"oracle_level{level}.csv"
         if not p.exists():
             continue
-        df = pd.read_csv(p)
-        n = len(df)
-        order = [c[len("worst_") :] for c in df.columns if c.startswith("worst_") and c != "worst_hold"]
-        frac = df["best_action"].astype(str).value_counts()
-        cells = [f"{100 * frac.get(k, 0) / n:.1f} %" for k in [*order, "hold"]]
-        print(
-            f"level {level}, {n} seeds: feasible {df['feasible'].mean():.3f}; mean best trip time "
-            f"{df['best_trip_time_s'].mean():.1f} s"
-        )
-        print("| " + " | ".join([f"{k} km/h" for k in order] + ["hold"]) + " |")
-        print("|" + "---|" * (len(order) + 1))
-        print("| " + " | ".join(cells) + " |")
+        full = pd.read_csv(p)
+        for n in sorted({200, len(full)}):
+            _report_oracle(level, full.iloc[:n])
+
+
+def _report_oracle(level: int, df) -> None:
+    n = len(df)
+    order = [c[len("worst_") :] for c in df.columns if c.startswith("worst_") and c != "worst_hold"]
+    frac = df["best_action"].astype(str).value_counts()
+    cells = [f"{100 * frac.get(k, 0) / n:.1f} %" for k in [*order, "hold"]]
+    print(
+        f"level {level}, {n} seeds: feasible {df['feasible'].mean():.3f}; mean best trip time "
+        f"{df['best_trip_time_s'].mean():.1f} s"
+    )
+    print("| " + " | ".join([f"{k} km/h" for k in order] + ["hold"]) + " |")
+    print("|" + "---|" * (len(order) + 1))
+    print("| " + " | ".join(cells) + " |")
 
 
 def main(argv: list[str] | None = None) -> int:
