@@ -11,9 +11,8 @@ irregularities, nonlinear creep, 0.1 s control step = 200 RK4 steps of 5e-4 s):
 3. a short PPO run (SB3 defaults, one env in a ``DummyVecEnv``): the share of the wall time spent
    inside ``env.step``/``env.reset`` (goal: < 50 %);
 4. ``railwind/SpeedAdvisory-v1`` at its default 1 s control step (2000 RK4 steps): the time of
-   ``env.step`` against the bare RK4 work of the very same steps (each step's
-   ``Simulator.advance`` call replayed from its recorded state, wind and operating point),
-   interleaved repeats, medians (goal: <= 1.15x).
+   ``env.step`` against the bare RK4 work of the very same steps (the step's own
+   ``Simulator.advance`` call, timed inside it), repeats, medians (goal: <= 1.15x).
 
 Run: ``python benchmarks/bench_envs.py`` (about 3 minutes; ``--quick`` for a smoke run;
 ``--only v1`` for part 4 alone).
@@ -163,8 +162,10 @@ def ppo_share(total_timesteps: int, repeats: int, torch_threads: int | None) -> 
 
 
 def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
-    """Per level: median over interleaved repeats of (env.step time) / (bare advance time) of
-    one episode at a constant 80 km/h advice (approach, exposed section, all of it)."""
+    """Per level: (time of env.step) / (time of its ``Simulator.advance`` call, the bare RK4
+    work of that step: 2000 RK4 steps, the wheel forces and the output arrays), summed over an
+    episode at a constant 80 km/h advice (approach and exposed section); median over repeats.
+    Both times come from the same call, so the machine's load affects them alike."""
     import gymnasium as gym
 
     import railwind.envs  # noqa: F401
@@ -177,41 +178,33 @@ def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
         for r in range(repeats + 1):  # repeat 0 warms up (numba cache load, first allocations)
             env.reset(seed=r)
             sim = env.sim
-            real_advance, calls = sim.advance, []
+            inside = [0.0]
 
-            def recording(n, v, kappa, cant, _adv=real_advance, _sim=sim, calls=calls, **kw):
-                calls.append((_sim.x.copy(), _sim.t_s, _sim.s_m, _sim.wind, _sim.wind_to, n, v,
-                              kappa, cant, kw))  # fmt: skip
-                return _adv(n, v, kappa, cant, **kw)
+            def timed(n, v, kappa, cant, _adv=sim.advance, inside=inside, **kw):
+                t0 = time.perf_counter()
+                try:
+                    return _adv(n, v, kappa, cant, **kw)
+                finally:
+                    inside[0] += time.perf_counter() - t0
 
-            sim.advance = recording
-            t_env, done = 0.0, False
+            sim.advance = timed
+            t_env, steps, done = 0.0, 0, False
             while not done:
                 t0 = time.perf_counter()
                 *_, te, tr, _ = env.step(action)
                 t_env += time.perf_counter() - t0
+                steps += 1
                 done = te or tr
-            # the copies in `recording` are not env work: time them alone and take them off
-            t0 = time.perf_counter()
-            for c in calls:
-                c[0].copy()
-            t_copy = time.perf_counter() - t0
             del sim.advance
-            t_kernel = 0.0
-            for x, t_s, s_m, wind, wind_to, n, v, kappa, cant, kw in calls:
-                sim.x, sim.t_s, sim.s_m, sim.wind, sim.wind_to = x.copy(), t_s, s_m, wind, wind_to
-                t0 = time.perf_counter()
-                sim.advance(n, v, kappa, cant, **kw)
-                t_kernel += time.perf_counter() - t0
             if r == 0:
                 continue
-            ratios.append((t_env - t_copy) / t_kernel)
-            env_ms.append((t_env - t_copy) / len(calls) * 1e3)
-            kernel_ms.append(t_kernel / len(calls) * 1e3)
+            ratios.append(t_env / inside[0])
+            env_ms.append(t_env / steps * 1e3)
+            kernel_ms.append(inside[0] / steps * 1e3)
         out[f"level{level}"] = {"ratio": statistics.median(ratios), "ratios": ratios,
                                 "env_ms_per_step": statistics.median(env_ms),
                                 "kernel_ms_per_step": statistics.median(kernel_ms),
-                                "steps_per_episode": len(calls), "repeats": repeats}  # fmt: skip
+                                "steps_per_episode": steps, "repeats": repeats}  # fmt: skip
     return out
 
 

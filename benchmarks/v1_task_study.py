@@ -190,7 +190,7 @@ def cmd_rule(a: argparse.Namespace) -> None:
     from railwind.envs.rules import CWCRule, CWCRulePolicy
 
     t = time.perf_counter()
-    env = gym.make("railwind/SpeedAdvisory-v1", level=a.level)
+    env = gym.make("railwind/SpeedAdvisory-v1", level=a.level, rails=a.rails)
     policy = CWCRulePolicy(CWCRule(a.table, margin=a.margin))
     rows = []
     for s in range(a.seeds[0], a.seeds[1]):
@@ -287,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--level", type=int, default=0)
     r.add_argument("--margin", type=float, default=0.1)
     r.add_argument("--table", default=None)
+    r.add_argument("--rails", default="level", choices=("level", "fixed", "drawn"))
     r.add_argument("--seeds", type=int, nargs=2, default=[100000, 100500])
     r.add_argument("--out", default=None)
     sub.add_parser("report")

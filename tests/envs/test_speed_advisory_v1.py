@@ -296,3 +296,16 @@ def test_study_report_reads_the_committed_results():
                          capture_output=True, text=True, cwd=repo)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
     assert "level 2, 200 seeds: feasible 1.000" in out.stdout and "| hold |" in out.stdout
+
+
+def test_level_0_runs_on_the_fixed_rails_of_the_cwc_levels_1_and_2_draw_them():
+    def rails(seed, **kw):
+        env = SpeedAdvisoryV1Env(**kw)
+        env.reset(seed=seed)
+        return env.sim.irregularities.values
+
+    cwc_rails = rails(0, level=0, rails="drawn")  # the rails v1_cwc_table runs on (seed 0)
+    assert np.array_equal(rails(123, level=0), cwc_rails)
+    assert np.array_equal(rails(5, level=1, rails="fixed"), cwc_rails)
+    assert not np.array_equal(rails(123, level=1), rails(124, level=1))
+    assert not np.array_equal(rails(123, level=0, rails="drawn"), cwc_rails)

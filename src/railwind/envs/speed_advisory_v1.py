@@ -114,6 +114,10 @@ def _v1_fields() -> dict[str, Field]:
         "loaded_fraction": F(0.5, n(0.0, 1.0), "P(loaded) when load='random'"),
         "aero_table": _with_default("aero_table", "low_yaw"),
         "irregularities": _with_default("irregularities", "low"),
+        "rails": F("level", choice("level", "fixed", "drawn"),
+                   "rail irregularities: fixed (those of reset(seed=rails_seed)), drawn per "
+                   "episode, or the level's (0: fixed, 1 and 2: drawn)"),
+        "rails_seed": F(0, integer(0, 2**31 - 1), "seed of the fixed rails"),
         "wind_climate": F(
             "weibull",
             choice("weibull", "uniform"),
@@ -244,7 +248,10 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
     ## Starting State
 
     Car CG at s = 0 on the sheltered tangent at ``initial_speed_kmh`` (the line speed), in the
-    curving equilibrium; irregularities ORE B176 ``irregularities``; the load, the mean wind
+    curving equilibrium; rail irregularities ORE B176 ``irregularities``, at level 0 the fixed
+    realisation of ``reset(seed=rails_seed)`` (the rails the task's CWC was computed on: a line's
+    measured geometry is the same for every train), at levels 1 and 2 drawn per episode
+    (``rails``); the load, the mean wind
     (``wind_climate``: a Weibull(k, c) truncated to [0, ``wind_speed_max_ms``], or uniform on
     it, with ``info["importance_weight"]`` = Weibull density / uniform density) and the
     direction drawn per episode.
@@ -396,13 +403,16 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         """Exposure factor (0 sheltered, 1 exposed) at arc length ``s_m``: a cosine ramp over
         ``exposure_ramp_m`` from the home signal (the train leaves the cutting)."""
         ramp = self.config["exposure_ramp_m"]
+        if np.ndim(s_m) == 0:  # the observation's scalar calls: no array round trip
+            x = float(s_m) - self.exposed_start_m
+            if ramp <= 0.0:
+                return 1.0 if x >= 0.0 else 0.0
+            u = min(1.0, max(0.0, x / ramp))
+            return 0.5 * (1.0 - math.cos(math.pi * u))
         x = np.asarray(s_m, dtype=np.float64) - self.exposed_start_m
         if ramp <= 0.0:
-            out = (x >= 0.0).astype(np.float64)
-        else:
-            u = np.clip(x / ramp, 0.0, 1.0)
-            out = 0.5 * (1.0 - np.cos(math.pi * u))
-        return float(out) if np.ndim(out) == 0 else out
+            return (x >= 0.0).astype(np.float64)
+        return 0.5 * (1.0 - np.cos(math.pi * np.clip(x / ramp, 0.0, 1.0)))
 
     # ------------------------------------------------------------------ episode set-up
     def _reset_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
@@ -467,6 +477,8 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         self._forecast_max = _forward_max(self._wind.along_ms, c["forecast_horizon_s"])
         self._oracle_max = _forward_max(self._wind.along_ms, c["oracle_window_s"])
         self._noise_rng, self._fc_rng = rng_noise, rng_fc
+        if c["rails"] == "fixed" or (c["rails"] == "level" and c["level"] == 0):
+            rng_irr = _fixed_rails_rng(c["rails_seed"])
         profile = generate_irregularities(level_irr, rng_irr, self.route.length_m + IRREGULARITY_MARGIN_M,
                                           channels=self.switches.irregularity_channels)  # fmt: skip
         self._start(c, profile)
@@ -534,13 +546,24 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         dt = self.config["control_dt_s"]
         k0 = max(0, int(math.floor(t0 / WIND_DT_S)))
         k1 = min(w.along_ms.size - 1, int(math.ceil((t0 + dt) / WIND_DT_S)) + 1)
-        t = np.arange(k0, k1 + 1) * WIND_DT_S
-        e = self.exposure(s0 + v_run * np.maximum(t - t0, 0.0))
-        along = w.along_ms[k0 : k1 + 1] * e
-        vertical = w.vertical_ms[k0 : k1 + 1] * e
+        t_first = k0 * WIND_DT_S
+        s_end = s0 + v_run * ((k1 * WIND_DT_S) - t0)
+        # the ramp factor is exactly 0 (1) on a step sheltered (exposed) throughout: the products
+        # are those of the general branch, bit for bit, without its array arithmetic
+        if s_end <= self.exposed_start_m:
+            along = w.along_ms[k0 : k1 + 1] * 0.0
+            vertical = w.vertical_ms[k0 : k1 + 1] * 0.0
+        elif s0 >= self.exposed_start_m + self.config["exposure_ramp_m"]:
+            along = w.along_ms[k0 : k1 + 1]
+            vertical = w.vertical_ms[k0 : k1 + 1]
+        else:
+            t = np.arange(k0, k1 + 1) * WIND_DT_S
+            e = self.exposure(s0 + v_run * np.maximum(t - t0, 0.0))
+            along = w.along_ms[k0 : k1 + 1] * e
+            vertical = w.vertical_ms[k0 : k1 + 1] * e
         rel = w.relative_direction(heading)
         self._wind_side, self._wind_angle = (1 if rel >= 0.0 else -1), math.degrees(abs(rel))
-        return WindInput(float(t[0]), WIND_DT_S, along, vertical, self._wind_angle), float(along.max())
+        return WindInput(t_first, WIND_DT_S, along, vertical, self._wind_angle), float(along.max())
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset or self.sim is None:
@@ -728,6 +751,14 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
             return (f"t={self.sim.t_s:6.1f} s  s={self.sim.s_m:7.1f} m  V={self._speed * 3.6:6.1f} km/h"
                     f"  worst={self._worst:.2f}{hold}  {self._outcome}")  # fmt: skip
         return super().render()
+
+
+def _fixed_rails_rng(seed: int) -> np.random.Generator:
+    """The irregularity stream that :meth:`SpeedAdvisoryV1Env.reset` draws for ``seed=seed``, so
+    the fixed rails are those of that episode (the rails the CWC of :mod:`railwind.envs.rules`
+    was computed on, for ``rails_seed=0``)."""
+    rng, _ = gym.utils.seeding.np_random(int(seed))
+    return np.random.default_rng(np.random.SeedSequence(int(rng.integers(0, 2**63 - 1))).spawn(5)[0])
 
 
 def _forward_max(x: np.ndarray, horizon_s: float) -> np.ndarray:
