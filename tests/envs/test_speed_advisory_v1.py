@@ -15,6 +15,7 @@ import railwind  # noqa: F401  (registers the ids)
 from railwind.envs.speed_advisory_v1 import (
     HOLD_MARGIN_M,
     LEVEL_OBSERVATIONS,
+    V1_REWARD_TERMS,
     SpeedAdvisoryV1Env,
     truncated_weibull_pdf,
 )
@@ -143,7 +144,8 @@ def test_chance_cost_is_one_at_the_first_exceedance_only():
         costs.append(info["cost"])
         worst = max(info["derailment_quotient"], info["offload_factor"], info["overturn_factor"])
         violated.append(worst >= 0.8)
-        assert r == pytest.approx(info["reward_time"] + info["reward_hold"] + info["reward_cost"], abs=0)
+        # exact: the env adds the named terms in V1_REWARD_TERMS order, as sum() does
+        assert r == sum(info[k] for k in V1_REWARD_TERMS)
         if term or trunc:
             break
     assert any(violated) and sum(costs) == 1.0 == info["episode_cost"]
