@@ -56,7 +56,8 @@ def _lane(i: int, profiles: dict) -> Simulator:
         profiles[seed] = generate_irregularities("low", np.random.default_rng(seed), 400.0)
     sim = Simulator(preset(), switch_preset("physical", **over), DT, profiles[seed])
     sim.x = sim.equilibrium(speed, KAPPA, CANT)
-    sim.s_m = 60.0
+    # s = 0: the rails ramp in under the moving vehicle (the equilibrium is on smooth track)
+    sim.s_m = 0.0
     if hf is not None:
         sim.override(HF=hf)
     if wind > 0.0:
@@ -96,6 +97,8 @@ def test_mixed_batch_lanes_bit_identical_to_scalar(pairs):
             cs = ss.advance(n_steps, lane[1], KAPPA, CANT, record_every=every)
             _assert_same(cb, cs, sb, ss)
         statuses.append([c.status for c in chunks])
+        # outcomes come mid-run (after the wind ramp), not from a start transient
+        assert all(c.status_time_s > 0.5 for c in chunks if c.status != STATUS_OK)
     seen = set(statuses[0]) | set(statuses[1])
     # the batch really holds every outcome, and lanes that stop do not stop the others
     assert {STATUS_OK, STATUS_DIVERGED, STATUS_DERAILED, STATUS_OVERTURNED} <= seen
@@ -151,3 +154,23 @@ def test_fork_after_threaded_batch_is_safe():
     expected = _advance_in_child(0)  # the parent runs its threads first
     with multiprocessing.get_context("fork").Pool(1) as pool:
         assert pool.map(_advance_in_child, [0])[0] == expected
+
+
+def test_new_wind_between_calls_is_used():
+    # an env sets a new wind record every control step: the batch must repack it (and only
+    # it) and still equal the scalar kernel; two lanes share one profile object.
+    profiles: dict = {}
+    batch = [_lane(1, profiles), _lane(1, profiles)]
+    scalar = [_lane(1, profiles), _lane(1, profiles)]
+    bs = BatchSimulator(batch, threads=1)
+    for k in range(3):
+        if k > 0:  # after the start transient (a wind applied at t = 0 trips the guards)
+            wind = WindInput.steady(10.0 + 5.0 * k, 70.0 + 10.0 * k)
+            batch[0].wind = scalar[0].wind = wind
+        chunks = bs.advance(200, LANES[1][1], KAPPA, CANT, record_state=False)
+        for cb, sb, ss in zip(chunks, batch, scalar, strict=True):
+            cs = ss.advance(200, LANES[1][1], KAPPA, CANT, record_state=False)
+            _assert_same(cb, cs, sb, ss)
+            assert cb.status == STATUS_OK
+    assert bs._irr.shape[0] == 1
+    assert not np.array_equal(batch[0].x, batch[1].x)

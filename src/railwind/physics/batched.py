@@ -855,6 +855,11 @@ def _same(a: tuple, b: tuple) -> bool:
     )
 
 
+def _same_keys(keys: list[tuple], old: list[tuple]) -> bool:
+    """Every lane's inputs are the same objects (or equal numbers) as at the last packing."""
+    return len(keys) == len(old) and all(_same(k, k0) for k, k0 in zip(keys, old, strict=True))
+
+
 class BatchSimulator:
     """Step many :class:`~railwind.physics.simulator.Simulator` objects together.
 
@@ -892,7 +897,8 @@ class BatchSimulator:
             raise ParameterError(f"threads={threads!r} is not allowed; use an integer >= 1")
         self.threads = max(1, min(threads if threads is not None else n_cpu, self.n_blocks))
         self._arena = np.zeros((self.n_blocks, N_ROWS * W))
-        self._keys: list[tuple] = []
+        self._irr_keys: list[tuple] = []
+        self._wind_keys: list[tuple] = []
 
     def __len__(self) -> int:
         return len(self.sims)
@@ -901,41 +907,35 @@ class BatchSimulator:
         return self.sims[lane if lane < len(self.sims) else 0]  # padding lanes copy lane 0
 
     def _pack_inputs(self) -> None:
-        """Irregularities (one copy per distinct profile) and wind of every lane; repacked
-        only when a simulator's inputs changed."""
-        keys = [
-            (
-                s.irregularities,
-                s.wind,
-                s.wind.along_ms,
-                s.wind.vertical_ms,
-                s.wind.t0_s,
-                s.wind.dt_s,
-                s.wind.angle_deg,
-                s._irr[2],
-            )
-            for s in self.sims
-        ]
-        if len(keys) == len(self._keys) and all(_same(k, k0) for k, k0 in zip(keys, self._keys, strict=True)):
-            return
-        self._keys = keys
+        """Irregularities (one node-major copy per distinct profile object) and wind records of
+        every lane, each repacked only when a simulator's own changed (an env sets a new wind
+        record every step but a new profile only at reset)."""
         n_lanes = self.n_blocks * W
-        profiles: dict[int, int] = {}
-        self._profile_of = [
-            profiles.setdefault(id(self._lane_sim(j)._irr[2]), len(profiles)) for j in range(n_lanes)
+        irr_keys = [(s.irregularities, s._irr[2]) for s in self.sims]
+        if not _same_keys(irr_keys, self._irr_keys):
+            self._irr_keys = irr_keys
+            profiles: dict[int, int] = {}  # a profile object shared by simulators is stored once
+            self._profile_of = [
+                profiles.setdefault(id(self._lane_sim(j).irregularities), len(profiles))
+                for j in range(n_lanes)
+            ]
+            m = max(s._irr[2].shape[1] for s in self.sims)
+            self._irr = np.zeros((len(profiles), m, 2 * 4))  # node-major: values then slopes
+            for j in range(n_lanes):
+                sim, i = self._lane_sim(j), self._profile_of[j]
+                k = sim._irr[2].shape[1]
+                self._irr[i, :k, :4], self._irr[i, :k, 4:] = sim._irr[2].T, sim._irr[3].T
+        wind_keys = [
+            (w, w.along_ms, w.vertical_ms, w.t0_s, w.dt_s, w.angle_deg) for w in (s.wind for s in self.sims)
         ]
-        m = max(s._irr[2].shape[1] for s in self.sims)
-        self._irr = np.zeros((len(profiles), m, 2 * 4))  # node-major: values then slopes
-        for j in range(n_lanes):
-            sim, i = self._lane_sim(j), self._profile_of[j]
-            k = sim._irr[2].shape[1]
-            self._irr[i, :k, :4], self._irr[i, :k, 4:] = sim._irr[2].T, sim._irr[3].T
-        mw = max(2, max(s.wind.along_ms.shape[0] for s in self.sims))
-        self._wind_along, self._wind_vert = np.zeros((n_lanes, mw)), np.zeros((n_lanes, mw))
-        for j in range(n_lanes):
-            w = self._lane_sim(j).wind
-            self._wind_along[j, : w.along_ms.shape[0]] = w.along_ms
-            self._wind_vert[j, : w.vertical_ms.shape[0]] = w.vertical_ms
+        if not _same_keys(wind_keys, self._wind_keys):
+            self._wind_keys = wind_keys
+            mw = max(2, max(s.wind.along_ms.shape[0] for s in self.sims))
+            self._wind_along, self._wind_vert = np.zeros((n_lanes, mw)), np.zeros((n_lanes, mw))
+            for j in range(n_lanes):
+                w = self._lane_sim(j).wind
+                self._wind_along[j, : w.along_ms.shape[0]] = w.along_ms
+                self._wind_vert[j, : w.vertical_ms.shape[0]] = w.vertical_ms
 
     def _pack_lanes(self) -> np.ndarray:
         """State, parameters, events and per-lane inputs into the arena; returns theta_w."""
