@@ -41,22 +41,12 @@ import numpy as np
 from numba import njit
 
 from railwind.errors import ParameterError
-from railwind.physics.dofs import (
-    BPHI,
-    BPSI,
-    BTHETA,
-    BY,
-    BZ,
-    C0,
-    N_DOF,
-    N_STATE,
-    T0,
-    W0,
-    WPHI,
-    WPSI,
-    WY,
-    WZ,
-)
+
+# state offsets are read as dofs.* (compile-time constants): the one DOF map, physics/dofs.py
+from railwind.physics import dofs
+
+# the parameter offsets are read as prm.P_* (compile-time constants): one list of them, in params.py
+from railwind.physics import params as prm
 from railwind.physics.equations import (
     _DEG,
     A_FD,
@@ -99,65 +89,7 @@ from railwind.physics.integrator import (
     STATUS_OK,
     STATUS_OVERTURNED,
 )
-from railwind.physics.params import (
-    N_PARAMS,
-    P_A,
-    P_AREF_D,
-    P_AREF_L,
-    P_AREF_M,
-    P_BS_GAP,
-    P_BS_K,
-    P_CH,
-    P_CPX,
-    P_CPY,
-    P_CPZ,
-    P_CRZ,
-    P_CSX,
-    P_CSY,
-    P_CSZ,
-    P_DELTA0,
-    P_DF,
-    P_DP,
-    P_DS,
-    P_F11,
-    P_F12,
-    P_F22,
-    P_F33,
-    P_HCS,
-    P_HF,
-    P_HTP,
-    P_HTS,
-    P_IWY,
-    P_KF,
-    P_KPX,
-    P_KPY,
-    P_KPZ,
-    P_KRZ,
-    P_KSX,
-    P_KSY,
-    P_KSZ,
-    P_LAM,
-    P_LC,
-    P_LW,
-    P_MC,
-    P_MT,
-    P_MU,
-    P_MW,
-    P_PS,
-    P_R0,
-    P_RHO,
-    P_S0P,
-    P_S0S,
-    S_BUMP,
-    S_CONTACT,
-    S_CREEP,
-    S_CREEPV,
-    S_FLANGE,
-    S_GYRO,
-    S_PDELTA,
-    S_WINDMODE,
-    S_WINDTO,
-)
+from railwind.physics.params import N_PARAMS
 from railwind.physics.simulator import V_MIN_MS, Chunk, Simulator
 
 JIT_BATCH = dict(JIT, nogil=True)
@@ -170,16 +102,16 @@ W = 8
 # Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
 # generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
 R_XS = 0
-R_K1 = R_XS + N_STATE
-R_K2 = R_K1 + N_STATE
-R_K3 = R_K2 + N_STATE
-R_K4 = R_K3 + N_STATE
-R_X = R_K4 + N_STATE
-R_DX = R_X + N_STATE
-R_GF = R_DX + N_STATE
-R_P = R_GF + N_DOF
+R_K1 = R_XS + dofs.N_STATE
+R_K2 = R_K1 + dofs.N_STATE
+R_K3 = R_K2 + dofs.N_STATE
+R_K4 = R_K3 + dofs.N_STATE
+R_X = R_K4 + dofs.N_STATE
+R_DX = R_X + dofs.N_STATE
+R_GF = R_DX + dofs.N_STATE
+R_P = R_GF + dofs.N_DOF
 R_MINV = R_P + N_PARAMS
-R_CC = R_MINV + N_DOF
+R_CC = R_MINV + dofs.N_DOF
 R_RAIL = R_CC + 12
 R_AER = R_RAIL + 32
 R_WHEEL = R_AER + N_AERO  # wheel row r, wheel k at R_WHEEL + 8 r + k
@@ -244,17 +176,17 @@ def batch_aero(a, lane0, wind_along, wind_vert, tab):
         uv_in = w0 + fw * (w1 - w0)
         ua = wind_along[row, 0] if first else (wind_along[row, nw - 1] if last else ua_in)
         uv = wind_vert[row, 0] if first else (wind_vert[row, nw - 1] if last else uv_in)
-        rho = a[ix(R_P + P_RHO, v)]
+        rho = a[ix(R_P + prm.P_RHO, v)]
         vx = ua * a[ix(R_CC + CC_COS, v)] - a[ix(R_CC + CC_V, v)]
         vy = ua * a[ix(R_CC + CC_SIN, v)]
         q_rel = 0.5 * rho * (vx * vx + vy * vy + uv * uv)
         q_paper = 0.5 * rho * (ua * ua + uv * uv)
-        paper = int(a[ix(R_P + S_WINDMODE, v)]) == WIND_PAPER
+        paper = int(a[ix(R_P + prm.S_WINDMODE, v)]) == WIND_PAPER
         a[ix(R_AER + A_WIND, v)] = ua
         a[ix(R_AER + A_FD, v)], a[ix(R_AER + A_FL, v)] = vx, vy
         a[ix(R_AER + A_MOV, v)] = q_paper if paper else q_rel
     for v in range(W):  # atan2 does not vectorise without a vector libm: scalar, the scalar libm
-        if int(a[ix(R_P + S_WINDMODE, v)]) == WIND_PAPER:
+        if int(a[ix(R_P + prm.S_WINDMODE, v)]) == WIND_PAPER:
             yaw = a[ix(R_CC + CC_THETA, v)] * _DEG
         else:
             yaw = math.atan2(a[ix(R_AER + A_FL, v)], -a[ix(R_AER + A_FD, v)]) * _DEG
@@ -274,10 +206,10 @@ def batch_aero(a, lane0, wind_along, wind_vert, tab):
         ang = 180.0 - yaw if yaw > 90.0 else yaw
         cd, cl, cm = _aero_coefficients_lane(ang, int(a[ix(L_AERO_K, v)]), tab)
         q = a[ix(R_AER + A_MOV, v)]
-        sgn = a[ix(R_P + S_WINDTO, v)]
-        a[ix(R_AER + A_FD, v)] = sgn * q * cd * a[ix(R_P + P_AREF_D, v)]
-        a[ix(R_AER + A_FL, v)] = q * cl * a[ix(R_P + P_AREF_L, v)]
-        a[ix(R_AER + A_MOV, v)] = sgn * q * cm * a[ix(R_P + P_AREF_M, v)]
+        sgn = a[ix(R_P + prm.S_WINDTO, v)]
+        a[ix(R_AER + A_FD, v)] = sgn * q * cd * a[ix(R_P + prm.P_AREF_D, v)]
+        a[ix(R_AER + A_FL, v)] = q * cl * a[ix(R_P + prm.P_AREF_L, v)]
+        a[ix(R_AER + A_MOV, v)] = sgn * q * cm * a[ix(R_P + prm.P_AREF_M, v)]
 
 
 @njit(**JIT_INLINE)
@@ -352,7 +284,7 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
         pi = int(a[ix(L_IRR_IDX, v)])
         s0, ds = a[ix(L_IRR_S0, v)], a[ix(L_IRR_DS, v)]
         s_car = a[ix(L_SCAR0, v)] + a[ix(R_CC + CC_V, v)] * (a[ix(L_T, v)] - a[ix(L_T0, v)])
-        lc, lw = a[ix(R_P + P_LC, v)], a[ix(R_P + P_LW, v)]
+        lc, lw = a[ix(R_P + prm.P_LC, v)], a[ix(R_P + prm.P_LW, v)]
         for iw in range(4):
             s_i = 1.0 - 2.0 * (iw // 2)  # dofs.WHEELSET_BOGIE_SIGN
             s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
@@ -366,36 +298,36 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
 @njit(**JIT_INLINE)
 def _body(a, b, v):
     """(y, z, phi, theta, psi) and rates of body block ``b`` of lane ``v`` (derivative input)."""
-    x, r = R_X + b, R_X + N_DOF + b
+    x, r = R_X + b, R_X + dofs.N_DOF + b
     return (
-        a[ix(x + BY, v)],
-        a[ix(x + BZ, v)],
-        a[ix(x + BPHI, v)],
-        a[ix(x + BTHETA, v)],
-        a[ix(x + BPSI, v)],
-        a[ix(r + BY, v)],
-        a[ix(r + BZ, v)],
-        a[ix(r + BPHI, v)],
-        a[ix(r + BTHETA, v)],
-        a[ix(r + BPSI, v)],
+        a[ix(x + dofs.BY, v)],
+        a[ix(x + dofs.BZ, v)],
+        a[ix(x + dofs.BPHI, v)],
+        a[ix(x + dofs.BTHETA, v)],
+        a[ix(x + dofs.BPSI, v)],
+        a[ix(r + dofs.BY, v)],
+        a[ix(r + dofs.BZ, v)],
+        a[ix(r + dofs.BPHI, v)],
+        a[ix(r + dofs.BTHETA, v)],
+        a[ix(r + dofs.BPSI, v)],
     )
 
 
 @njit(**JIT_INLINE)
 def _wheelset(a, b, v):
     """The wheelset block ``b`` of lane ``v`` in the form of :func:`_body` (theta = 0)."""
-    x, r = R_X + b, R_X + N_DOF + b
+    x, r = R_X + b, R_X + dofs.N_DOF + b
     return (
-        a[ix(x + WY, v)],
-        a[ix(x + WZ, v)],
-        a[ix(x + WPHI, v)],
+        a[ix(x + dofs.WY, v)],
+        a[ix(x + dofs.WZ, v)],
+        a[ix(x + dofs.WPHI, v)],
         0.0,
-        a[ix(x + WPSI, v)],
-        a[ix(r + WY, v)],
-        a[ix(r + WZ, v)],
-        a[ix(r + WPHI, v)],
+        a[ix(x + dofs.WPSI, v)],
+        a[ix(r + dofs.WY, v)],
+        a[ix(r + dofs.WZ, v)],
+        a[ix(r + dofs.WPHI, v)],
         0.0,
-        a[ix(r + WPSI, v)],
+        a[ix(r + dofs.WPSI, v)],
     )
 
 
@@ -403,73 +335,73 @@ def _wheelset(a, b, v):
 def batch_suspension(a):
     """Zero the generalised forces and add the primary and secondary units and the bump stops,
     in the order of :func:`railwind.physics.equations.rhs_core` (the same sums, the same bits)."""
-    for r in range(N_DOF):
+    for r in range(dofs.N_DOF):
         for v in range(W):
             a[ix(R_GF + r, v)] = 0.0
     for iw in range(4):
-        b = W0 + 4 * iw
+        b = dofs.W0 + 4 * iw
         # the dofs sign tables as arithmetic: a load from a global array hides that the
         # block index is >= 0 and numba's index wraparound then blocks the vectoriser
-        it = T0 + 5 * (iw // 2)  # dofs.WHEELSET_BOGIE
+        it = dofs.T0 + 5 * (iw // 2)  # dofs.WHEELSET_BOGIE
         s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
         for side in range(2):
             sg = 1.0 - 2.0 * side
             for v in range(W):
-                dp = a[ix(R_P + P_DP, v)]
+                dp = a[ix(R_P + prm.P_DP, v)]
                 fy, fz, ma_x, _, ma_z, mb_x, mb_y, mb_z = unit_loads(
                     _wheelset(a, b, v),
                     _body(a, it, v),
                     (0.0, sg * dp, 0.0),
-                    (s_j * a[ix(R_P + P_LW, v)], sg * dp, -a[ix(R_P + P_HTP, v)]),
+                    (s_j * a[ix(R_P + prm.P_LW, v)], sg * dp, -a[ix(R_P + prm.P_HTP, v)]),
                     (
-                        a[ix(R_P + P_KPX, v)],
-                        a[ix(R_P + P_KPY, v)],
-                        a[ix(R_P + P_KPZ, v)],
-                        a[ix(R_P + P_CPX, v)],
-                        a[ix(R_P + P_CPY, v)],
-                        a[ix(R_P + P_CPZ, v)],
+                        a[ix(R_P + prm.P_KPX, v)],
+                        a[ix(R_P + prm.P_KPY, v)],
+                        a[ix(R_P + prm.P_KPZ, v)],
+                        a[ix(R_P + prm.P_CPX, v)],
+                        a[ix(R_P + prm.P_CPY, v)],
+                        a[ix(R_P + prm.P_CPZ, v)],
                     ),
-                    a[ix(R_P + P_S0P, v)],
+                    a[ix(R_P + prm.P_S0P, v)],
                     a[ix(R_CC + CC_KAPPA, v)],
-                    a[ix(R_P + S_PDELTA, v)] != 0.0,
+                    a[ix(R_P + prm.S_PDELTA, v)] != 0.0,
                 )
                 g = R_GF + b
-                a[ix(g + WY, v)] += fy
-                a[ix(g + WZ, v)] += fz
-                a[ix(g + WPHI, v)] += ma_x
-                a[ix(g + WPSI, v)] += ma_z
+                a[ix(g + dofs.WY, v)] += fy
+                a[ix(g + dofs.WZ, v)] += fz
+                a[ix(g + dofs.WPHI, v)] += ma_x
+                a[ix(g + dofs.WPSI, v)] += ma_z
                 _add_to_upper(a, R_GF + it, v, fy, fz, mb_x, mb_y, mb_z)
     for ib in range(2):
         s_i = 1.0 if ib == 0 else -1.0
-        it = T0 + 5 * ib
+        it = dofs.T0 + 5 * ib
         for side in range(2):
             sg = 1.0 - 2.0 * side
             for v in range(W):
-                ds = a[ix(R_P + P_DS, v)]
+                ds = a[ix(R_P + prm.P_DS, v)]
                 fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = unit_loads(
                     _body(a, it, v),
-                    _body(a, C0, v),
-                    (0.0, sg * ds, a[ix(R_P + P_HTS, v)]),
-                    (s_i * a[ix(R_P + P_LC, v)], sg * ds, -a[ix(R_P + P_HCS, v)]),
+                    _body(a, dofs.C0, v),
+                    (0.0, sg * ds, a[ix(R_P + prm.P_HTS, v)]),
+                    (s_i * a[ix(R_P + prm.P_LC, v)], sg * ds, -a[ix(R_P + prm.P_HCS, v)]),
                     (
-                        a[ix(R_P + P_KSX, v)],
-                        a[ix(R_P + P_KSY, v)],
-                        a[ix(R_P + P_KSZ, v)],
-                        a[ix(R_P + P_CSX, v)],
-                        a[ix(R_P + P_CSY, v)],
-                        a[ix(R_P + P_CSZ, v)],
+                        a[ix(R_P + prm.P_KSX, v)],
+                        a[ix(R_P + prm.P_KSY, v)],
+                        a[ix(R_P + prm.P_KSZ, v)],
+                        a[ix(R_P + prm.P_CSX, v)],
+                        a[ix(R_P + prm.P_CSY, v)],
+                        a[ix(R_P + prm.P_CSZ, v)],
                     ),
-                    a[ix(R_P + P_S0S, v)],
+                    a[ix(R_P + prm.P_S0S, v)],
                     a[ix(R_CC + CC_KAPPA, v)],
-                    a[ix(R_P + S_PDELTA, v)] != 0.0,
+                    a[ix(R_P + prm.S_PDELTA, v)] != 0.0,
                 )
                 g = R_GF + it
-                a[ix(g + BY, v)] += fy
-                a[ix(g + BZ, v)] += fz
-                a[ix(g + BPHI, v)] += ma_x
-                a[ix(g + BTHETA, v)] += ma_y
-                a[ix(g + BPSI, v)] += ma_z
-                _add_to_upper(a, R_GF + C0, v, fy, fz, mb_x, mb_y, mb_z)
+                a[ix(g + dofs.BY, v)] += fy
+                a[ix(g + dofs.BZ, v)] += fz
+                a[ix(g + dofs.BPHI, v)] += ma_x
+                a[ix(g + dofs.BTHETA, v)] += ma_y
+                a[ix(g + dofs.BPSI, v)] += ma_z
+                _add_to_upper(a, R_GF + dofs.C0, v, fy, fz, mb_x, mb_y, mb_z)
         for v in range(W):
             _bump_stop_lane(a, it, s_i, v)
 
@@ -477,11 +409,11 @@ def batch_suspension(a):
 @njit(**JIT_INLINE)
 def _add_to_upper(a, g, v, fy, fz, mb_x, mb_y, mb_z):
     """The upper body's share of a unit (it receives -f), as in equations._add_unit."""
-    a[ix(g + BY, v)] -= fy
-    a[ix(g + BZ, v)] -= fz
-    a[ix(g + BPHI, v)] += mb_x
-    a[ix(g + BTHETA, v)] += mb_y
-    a[ix(g + BPSI, v)] -= mb_z
+    a[ix(g + dofs.BY, v)] -= fy
+    a[ix(g + dofs.BZ, v)] -= fz
+    a[ix(g + dofs.BPHI, v)] += mb_x
+    a[ix(g + dofs.BTHETA, v)] += mb_y
+    a[ix(g + dofs.BPSI, v)] -= mb_z
 
 
 @njit(**JIT_INLINE)
@@ -489,47 +421,47 @@ def _bump_stop_lane(a, it, s_i, v):
     """equations._add_bump_stop for lane ``v``, branch-free: a lane without a bump stop or
     inside the dead band keeps its sums untouched (not even + 0.0, which turns -0.0 into 0.0)."""
     hts, hcs, lc, kappa = (
-        a[ix(R_P + P_HTS, v)],
-        a[ix(R_P + P_HCS, v)],
-        a[ix(R_P + P_LC, v)],
+        a[ix(R_P + prm.P_HTS, v)],
+        a[ix(R_P + prm.P_HCS, v)],
+        a[ix(R_P + prm.P_LC, v)],
         a[ix(R_CC + CC_KAPPA, v)],
     )
-    bt, bc = _body(a, it, v), _body(a, C0, v)
+    bt, bc = _body(a, it, v), _body(a, dofs.C0, v)
     _, dty, _ = _point(bt[0], bt[1], bt[2], bt[3], bt[4], 0.0, 0.0, hts, kappa)
     _, dcy, _ = _point(bc[0], bc[1], bc[2], bc[3], bc[4], s_i * lc, 0.0, -hcs, kappa)
-    f = bump_stop_force(dty, dcy, a[ix(R_P + P_BS_GAP, v)], a[ix(R_P + P_BS_K, v)])
-    on = (a[ix(R_P + S_BUMP, v)] != 0.0) & (f != 0.0)
-    gt, gc = R_GF + it, R_GF + C0
-    g0, g1, g2 = a[ix(gt + BY, v)], a[ix(gt + BPHI, v)], a[ix(gc + BY, v)]
-    g3, g4 = a[ix(gc + BPHI, v)], a[ix(gc + BPSI, v)]
-    a[ix(gt + BY, v)] = g0 + f if on else g0
-    a[ix(gt + BPHI, v)] = g1 + -hts * f if on else g1
-    a[ix(gc + BY, v)] = g2 - f if on else g2
-    a[ix(gc + BPHI, v)] = g3 - hcs * f if on else g3
-    a[ix(gc + BPSI, v)] = g4 - s_i * lc * f if on else g4
+    f = bump_stop_force(dty, dcy, a[ix(R_P + prm.P_BS_GAP, v)], a[ix(R_P + prm.P_BS_K, v)])
+    on = (a[ix(R_P + prm.S_BUMP, v)] != 0.0) & (f != 0.0)
+    gt, gc = R_GF + it, R_GF + dofs.C0
+    g0, g1, g2 = a[ix(gt + dofs.BY, v)], a[ix(gt + dofs.BPHI, v)], a[ix(gc + dofs.BY, v)]
+    g3, g4 = a[ix(gc + dofs.BPHI, v)], a[ix(gc + dofs.BPSI, v)]
+    a[ix(gt + dofs.BY, v)] = g0 + f if on else g0
+    a[ix(gt + dofs.BPHI, v)] = g1 + -hts * f if on else g1
+    a[ix(gc + dofs.BY, v)] = g2 - f if on else g2
+    a[ix(gc + dofs.BPHI, v)] = g3 - hcs * f if on else g3
+    a[ix(gc + dofs.BPSI, v)] = g4 - s_i * lc * f if on else g4
 
 
 @njit(**JIT_INLINE)
 def _contact_params(a, v):
     """equations.contact_params of lane ``v``."""
     return (
-        a[ix(R_P + P_R0, v)],
-        a[ix(R_P + P_A, v)],
-        a[ix(R_P + P_LAM, v)],
-        a[ix(R_P + P_MU, v)],
-        a[ix(R_P + P_F11, v)],
-        a[ix(R_P + P_F12, v)],
-        a[ix(R_P + P_F22, v)],
-        a[ix(R_P + P_F33, v)],
-        a[ix(R_P + P_DELTA0, v)],
-        a[ix(R_P + P_CH, v)],
-        a[ix(R_P + P_PS, v)],
-        a[ix(R_P + P_KRZ, v)],
-        a[ix(R_P + P_CRZ, v)],
-        a[ix(R_P + P_KF, v)],
-        a[ix(R_P + P_DF, v)],
-        a[ix(R_P + S_CREEPV, v)],
-        a[ix(R_P + P_IWY, v)],
+        a[ix(R_P + prm.P_R0, v)],
+        a[ix(R_P + prm.P_A, v)],
+        a[ix(R_P + prm.P_LAM, v)],
+        a[ix(R_P + prm.P_MU, v)],
+        a[ix(R_P + prm.P_F11, v)],
+        a[ix(R_P + prm.P_F12, v)],
+        a[ix(R_P + prm.P_F22, v)],
+        a[ix(R_P + prm.P_F33, v)],
+        a[ix(R_P + prm.P_DELTA0, v)],
+        a[ix(R_P + prm.P_CH, v)],
+        a[ix(R_P + prm.P_PS, v)],
+        a[ix(R_P + prm.P_KRZ, v)],
+        a[ix(R_P + prm.P_CRZ, v)],
+        a[ix(R_P + prm.P_KF, v)],
+        a[ix(R_P + prm.P_DF, v)],
+        a[ix(R_P + prm.S_CREEPV, v)],
+        a[ix(R_P + prm.P_IWY, v)],
     )
 
 
@@ -538,20 +470,20 @@ def batch_contact(a):
     """Add the wheel-rail loads of every wheelset and write the wheel quantities of each lane,
     as the contact loop of equations.rhs_core."""
     for iw in range(4):
-        b = W0 + 4 * iw
+        b = dofs.W0 + 4 * iw
         r = R_RAIL + N_RAIL * iw
         k = 2 * iw
         for v in range(W):
-            x, xd = R_X + b, R_X + N_DOF + b
+            x, xd = R_X + b, R_X + dofs.N_DOF + b
             q = (
-                a[ix(x + WY, v)],
-                a[ix(x + WZ, v)],
-                a[ix(x + WPHI, v)],
-                a[ix(x + WPSI, v)],
-                a[ix(xd + WY, v)],
-                a[ix(xd + WZ, v)],
-                a[ix(xd + WPHI, v)],
-                a[ix(xd + WPSI, v)],
+                a[ix(x + dofs.WY, v)],
+                a[ix(x + dofs.WZ, v)],
+                a[ix(x + dofs.WPHI, v)],
+                a[ix(x + dofs.WPSI, v)],
+                a[ix(xd + dofs.WY, v)],
+                a[ix(xd + dofs.WZ, v)],
+                a[ix(xd + dofs.WPHI, v)],
+                a[ix(xd + dofs.WPSI, v)],
             )
             rail = (
                 a[ix(r, v)],
@@ -577,10 +509,10 @@ def batch_contact(a):
                 rail,
                 kin,
                 _contact_params(a, v),
-                int(a[ix(R_P + S_CONTACT, v)]),
-                int(a[ix(R_P + S_CREEP, v)]),
-                a[ix(R_P + S_FLANGE, v)] != 0.0,
-                a[ix(R_P + S_GYRO, v)] != 0.0,
+                int(a[ix(R_P + prm.S_CONTACT, v)]),
+                int(a[ix(R_P + prm.S_CREEP, v)]),
+                a[ix(R_P + prm.S_FLANGE, v)] != 0.0,
+                a[ix(R_P + prm.S_GYRO, v)] != 0.0,
             )
             wh = R_WHEEL + k
             a[ix(wh + 8 * W_N, v)], a[ix(wh + 8 * W_N + 1, v)] = nl, nr
@@ -588,12 +520,12 @@ def batch_contact(a):
             a[ix(wh + 8 * W_P, v)], a[ix(wh + 8 * W_P + 1, v)] = pl, pr
             a[ix(wh + 8 * W_Q, v)], a[ix(wh + 8 * W_Q + 1, v)] = ql, qr
             a[ix(wh + 8 * W_FLANGE, v)], a[ix(wh + 8 * W_FLANGE + 1, v)] = ffl, ffr
-            mw = a[ix(R_P + P_MW, v)]
+            mw = a[ix(R_P + prm.P_MW, v)]
             g = R_GF + b
-            a[ix(g + WY, v)] += g_y + mw * a[ix(c + CC_ANC, v)]
-            a[ix(g + WZ, v)] += g_z - mw * a[ix(c + CC_GN, v)]
-            a[ix(g + WPHI, v)] += g_phi
-            a[ix(g + WPSI, v)] += g_psi
+            a[ix(g + dofs.WY, v)] += g_y + mw * a[ix(c + CC_ANC, v)]
+            a[ix(g + dofs.WZ, v)] += g_z - mw * a[ix(c + CC_GN, v)]
+            a[ix(g + dofs.WPHI, v)] += g_phi
+            a[ix(g + dofs.WPSI, v)] += g_psi
 
 
 @njit(**JIT_BATCH)
@@ -603,21 +535,21 @@ def batch_derivative(a):
     batch_suspension(a)
     batch_contact(a)
     for ib in range(2):
-        g = R_GF + T0 + 5 * ib
+        g = R_GF + dofs.T0 + 5 * ib
         for v in range(W):
-            mt = a[ix(R_P + P_MT, v)]
-            a[ix(g + BY, v)] += mt * a[ix(R_CC + CC_ANC, v)]
-            a[ix(g + BZ, v)] -= mt * a[ix(R_CC + CC_GN, v)]
-    g = R_GF + C0
+            mt = a[ix(R_P + prm.P_MT, v)]
+            a[ix(g + dofs.BY, v)] += mt * a[ix(R_CC + CC_ANC, v)]
+            a[ix(g + dofs.BZ, v)] -= mt * a[ix(R_CC + CC_GN, v)]
+    g = R_GF + dofs.C0
     for v in range(W):
-        mc = a[ix(R_P + P_MC, v)]
-        a[ix(g + BY, v)] += mc * a[ix(R_CC + CC_ANC, v)] + a[ix(R_AER + A_FD, v)]
-        a[ix(g + BZ, v)] += -mc * a[ix(R_CC + CC_GN, v)] + a[ix(R_AER + A_FL, v)]
-        a[ix(g + BPHI, v)] -= a[ix(R_AER + A_MOV, v)]
-    for i in range(N_DOF):
+        mc = a[ix(R_P + prm.P_MC, v)]
+        a[ix(g + dofs.BY, v)] += mc * a[ix(R_CC + CC_ANC, v)] + a[ix(R_AER + A_FD, v)]
+        a[ix(g + dofs.BZ, v)] += -mc * a[ix(R_CC + CC_GN, v)] + a[ix(R_AER + A_FL, v)]
+        a[ix(g + dofs.BPHI, v)] -= a[ix(R_AER + A_MOV, v)]
+    for i in range(dofs.N_DOF):
         for v in range(W):
-            a[ix(R_DX + i, v)] = a[ix(R_X + N_DOF + i, v)]
-            a[ix(R_DX + N_DOF + i, v)] = a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)]
+            a[ix(R_DX + i, v)] = a[ix(R_X + dofs.N_DOF + i, v)]
+            a[ix(R_DX + dofs.N_DOF + i, v)] = a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)]
 
 
 @njit(**JIT_BATCH)
@@ -627,11 +559,11 @@ def batch_check(a, dt):
     status row (active lanes only)."""
     for v in range(W):
         a[ix(L_SANE, v)] = 1.0
-    for i in range(N_STATE):  # the divergence guards, vectorised across lanes
-        lim = _ACC_LIMIT[i - N_DOF] if i >= N_DOF else 0.0
+    for i in range(dofs.N_STATE):  # the divergence guards, vectorised across lanes
+        lim = _ACC_LIMIT[i - dofs.N_DOF] if i >= dofs.N_DOF else 0.0
         for v in range(W):
             xv, kv = a[ix(R_XS + i, v)], a[ix(R_K1 + i, v)]
-            within = abs(xv) <= DIVERGED_DISP if i < N_DOF else abs(kv) <= lim
+            within = abs(xv) <= DIVERGED_DISP if i < dofs.N_DOF else abs(kv) <= lim
             ok = math.isfinite(xv) & math.isfinite(kv) & within
             a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
     for v in range(W):
@@ -651,7 +583,7 @@ def _check_lane(a, v, dt):
     for k in range(8):
         if a[ix(R_WHEEL + 8 * W_N + k, v)] == 0.0:
             any_lift = True
-            if a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + P_HF, v)]:
+            if a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + prm.P_HF, v)]:
                 st = STATUS_DERAILED
                 a[ix(e + EV_STATUS_WHEEL, v)] = k
     if any_lift and fresh:
@@ -671,7 +603,7 @@ def _check_lane(a, v, dt):
                     a[ix(e + EV_STATUS_WHEEL, v)] = 2 * b + side
             else:
                 a[ix(slot, v)] = 0.0
-    if abs(a[ix(R_XS + C0 + BPHI, v)]) >= OVERTURN_ROLL_RAD and st == STATUS_OK:
+    if abs(a[ix(R_XS + dofs.C0 + dofs.BPHI, v)]) >= OVERTURN_ROLL_RAD and st == STATUS_OK:
         st = STATUS_OVERTURNED
         a[ix(e + EV_STATUS_WHEEL, v)] = -1
     if a[ix(L_SANE, v)] == 0.0:
@@ -684,7 +616,7 @@ def _check_lane(a, v, dt):
 @njit(**JIT_INLINE)
 def _stage_input(a, h, rk):
     """Derivative input R_X = R_XS + h * (stage rows ``rk``)."""
-    for j in range(N_STATE * W):
+    for j in range(dofs.N_STATE * W):
         a[R_X * W + j] = a[R_XS * W + j] + h * a[rk * W + j]
 
 
@@ -702,15 +634,15 @@ def _rk4_update(a, dt):
     for v in range(W):
         stopped |= a[ix(L_ACTIVE, v)] == 0.0
     if stopped:
-        _copy_rows(a, R_X, R_XS, N_STATE)
-    for j in range(N_STATE * W):
+        _copy_rows(a, R_X, R_XS, dofs.N_STATE)
+    for j in range(dofs.N_STATE * W):
         x = a[R_XS * W + j]
         k1, k2, k3, k4 = a[R_K1 * W + j], a[R_K2 * W + j], a[R_K3 * W + j], a[R_K4 * W + j]
         a[R_XS * W + j] = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     if stopped:
         for v in range(W):
             if a[ix(L_ACTIVE, v)] == 0.0:
-                for i in range(N_STATE):
+                for i in range(dofs.N_STATE):
                     a[ix(R_XS + i, v)] = a[ix(R_X + i, v)]
 
 
@@ -721,7 +653,7 @@ def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
     lo = blk * W
     for v in range(W):
         if record_state:
-            for i in range(N_STATE):
+            for i in range(dofs.N_STATE):
                 out_x[lo + v, row, i] = a[ix(R_XS + i, v)]
         for r in range(N_WHEEL_ROWS):
             for k in range(8):
@@ -783,11 +715,11 @@ def rk4_batch(
         lo = blk * W
         for step in range(n_steps + 1):
             _set_times(a, step, dt, 0.0)
-            _copy_rows(a, R_X, R_XS, N_STATE)
+            _copy_rows(a, R_X, R_XS, dofs.N_STATE)
             if step == 0 or not _times_repeat(a):  # else the last stage's inputs are these
                 batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
             batch_derivative(a)
-            _copy_rows(a, R_K1, R_DX, N_STATE)
+            _copy_rows(a, R_K1, R_DX, dofs.N_STATE)
             batch_check(a, dt)
             if step % record_every == 0:
                 _record(a, blk, step // record_every, record_state, out_x, out_wheel, out_aero)
@@ -808,16 +740,16 @@ def rk4_batch(
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)  # both mid stages
             _stage_input(a, h2, R_K1)
             batch_derivative(a)
-            _copy_rows(a, R_K2, R_DX, N_STATE)
+            _copy_rows(a, R_K2, R_DX, dofs.N_STATE)
             _stage_input(a, h2, R_K2)
             batch_derivative(a)
-            _copy_rows(a, R_K3, R_DX, N_STATE)
+            _copy_rows(a, R_K3, R_DX, dofs.N_STATE)
             _set_times(a, step, dt, dt)
             _copy_rows(a, L_TPREV, L_T, 1)
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
             _stage_input(a, dt, R_K3)
             batch_derivative(a)
-            _copy_rows(a, R_K4, R_DX, N_STATE)
+            _copy_rows(a, R_K4, R_DX, dofs.N_STATE)
             _rk4_update(a, dt)
 
 
@@ -945,9 +877,9 @@ class BatchSimulator:
             sim = self._lane_sim(j)
             a = self._arena[j // W].reshape(N_ROWS, W)
             v = j % W
-            a[R_XS : R_XS + N_STATE, v] = sim.x
+            a[R_XS : R_XS + dofs.N_STATE, v] = sim.x
             a[R_P : R_P + N_PARAMS, v] = sim._p
-            a[R_MINV : R_MINV + N_DOF, v] = sim._minv
+            a[R_MINV : R_MINV + dofs.N_DOF, v] = sim._minv
             a[R_EV : R_EV + N_EVENTS, v] = sim.events
             s0, ds, val, _ = sim._irr
             w = sim.wind
@@ -1000,7 +932,7 @@ class BatchSimulator:
         _fill_call_constants(self._arena, speed, kappa, cant, theta)
         rows = n_steps // record_every + 1
         # lane-major, so each lane's record is contiguous (as a Simulator's chunk would be)
-        out_x = np.empty((n_lanes, rows if record_state else 1, N_STATE))
+        out_x = np.empty((n_lanes, rows if record_state else 1, dofs.N_STATE))
         out_wheel = np.empty((n_lanes, rows, N_WHEEL_ROWS, 8))
         out_aero = np.empty((n_lanes, rows, N_AERO))
         steps, nrec = np.zeros(n_lanes, dtype=np.int64), np.zeros(n_lanes, dtype=np.int64)
@@ -1044,7 +976,7 @@ class BatchSimulator:
             v = j % W
             st, r, k = int(a[L_STATUS, v]), int(nrec[j]), int(steps[j])
             t0 = sim.t_s
-            sim.x[:] = a[R_XS : R_XS + N_STATE, v]
+            sim.x[:] = a[R_XS : R_XS + dofs.N_STATE, v]
             sim.events[:] = a[R_EV : R_EV + N_EVENTS, v]
             sim.t_s += k * sim.dt_s
             sim.s_m += k * sim.dt_s * float(speed[j])

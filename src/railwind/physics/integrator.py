@@ -121,22 +121,16 @@ def rk4_integrate(
             return status, step, rows
         if step == n_steps:
             break
-        # --- one classical RK4 step ---
-        for i in range(n):
-            xt[i] = x[i] + h2 * k1[i]
-        rhs_core(t + h2, xt, k2, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
-                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel, work,
-                 scratch_aero)  # fmt: skip
-        for i in range(n):
-            xt[i] = x[i] + h2 * k2[i]
-        rhs_core(t + h2, xt, k3, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
-                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel, work,
-                 scratch_aero)  # fmt: skip
-        for i in range(n):
-            xt[i] = x[i] + dt * k3[i]
-        rhs_core(t + dt, xt, k4, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
-                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel, work,
-                 scratch_aero)  # fmt: skip
+        # --- one classical RK4 step: stages 2-4 evaluate at x + c k_prev, c = h/2, h/2, h ---
+        for stage in range(3):
+            c = dt if stage == 2 else h2
+            k_prev = k1 if stage == 0 else (k2 if stage == 1 else k3)
+            k_out = k2 if stage == 0 else (k3 if stage == 1 else k4)
+            for i in range(n):
+                xt[i] = x[i] + c * k_prev[i]
+            rhs_core(t + c, xt, k_out, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val,
+                     irr_slope, wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel,
+                     work, scratch_aero)  # fmt: skip
         for i in range(n):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return status, step, rows
