@@ -89,6 +89,7 @@ from railwind.physics.integrator import (
     STATUS_OK,
     STATUS_OVERTURNED,
 )
+from railwind.physics.irregularities import hermite_basis
 from railwind.physics.params import N_PARAMS
 from railwind.physics.simulator import V_MIN_MS, Chunk, Simulator
 
@@ -241,14 +242,7 @@ def _rails(irr, pi, nn, s0, ds, s):
         j = nn - 1
         return irr[pi, j, 0], irr[pi, j, 1], irr[pi, j, 2], irr[pi, j, 3], 0.0, 0.0, 0.0, 0.0
     i = int(x)
-    t = x - i
-    t2 = t * t
-    h01 = t2 * (3.0 - 2.0 * t)
-    h10 = (t2 * t - 2.0 * t2 + t) * ds
-    h11 = (t2 * t - t2) * ds
-    d01 = 6.0 * (t - t2) * inv_ds
-    d10 = 3.0 * t2 - 4.0 * t + 1.0
-    d11 = 3.0 * t2 - 2.0 * t
+    h01, h10, h11, d01, d10, d11 = hermite_basis(x - i, ds, inv_ds)
     y0, y1 = (
         (irr[pi, i, 0], irr[pi, i, 1], irr[pi, i, 2], irr[pi, i, 3]),
         (irr[pi, i + 1, 0], irr[pi, i + 1, 1], irr[pi, i + 1, 2], irr[pi, i + 1, 3]),

@@ -201,6 +201,22 @@ def ore_band_variance(
 # ---------------------------------------------------------------------------------------------
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def hermite_basis(t, ds_m, inv_ds):  # pragma: no cover - njit
+    """Cubic Hermite basis at the local coordinate ``t`` in [0, 1) of a uniform grid (njit):
+    value = y0 + h01 (y1 - y0) + h10 m0 + h11 m1 (h10, h11 carry the ds factor) and its
+    derivative d/ds = d01 (y1 - y0) + d10 m0 + d11 m1. Returns (h01, h10, h11, d01, d10, d11);
+    shared by :func:`hermite_eval` and the batched kernel's rail lookup (the same bits)."""
+    t2 = t * t
+    h01 = t2 * (3.0 - 2.0 * t)
+    h10 = (t2 * t - 2.0 * t2 + t) * ds_m
+    h11 = (t2 * t - t2) * ds_m
+    d01 = 6.0 * (t - t2) * inv_ds
+    d10 = 3.0 * t2 - 4.0 * t + 1.0
+    d11 = 3.0 * t2 - 2.0 * t
+    return h01, h10, h11, d01, d10, d11
+
+
 # inline="always": numba pastes the body into the caller's IR, so the right-hand side does not
 # pay a call that marshals four array structs (measured 19 -> 11 ns per call in a njit loop).
 # No fast-math, like the right-hand side (equations.FASTMATH): results must not depend on inlining.
@@ -239,16 +255,7 @@ def hermite_eval(s0_m, ds_m, values, slopes, s_m, out_val, out_slope):  # pragma
             out_slope[c] = 0.0
         return
     i = int(x)
-    t = x - i
-    t2 = t * t
-    # Hermite basis: value = y0 + h01 (y1 - y0) + h10 m0 + h11 m1 (h10, h11 carry the ds factor)
-    h01 = t2 * (3.0 - 2.0 * t)
-    h10 = (t2 * t - 2.0 * t2 + t) * ds_m
-    h11 = (t2 * t - t2) * ds_m
-    # derivative d/ds of the same cubic
-    d01 = 6.0 * (t - t2) * inv_ds
-    d10 = 3.0 * t2 - 4.0 * t + 1.0
-    d11 = 3.0 * t2 - 2.0 * t
+    h01, h10, h11, d01, d10, d11 = hermite_basis(x - i, ds_m, inv_ds)
     for c in range(4):
         y0 = values[c, i]
         dy = values[c, i + 1] - y0
