@@ -342,22 +342,14 @@ def batch_suspension(a):
             sg = 1.0 - 2.0 * side
             for v in range(W):
                 dp = a[ix(R_P + prm.P_DP, v)]
-                fy, fz, ma_x, _, ma_z, mb_x, mb_y, mb_z = unit_loads(
+                fy, fz, ma_x, _, ma_z, mb_x, mb_y, mb_z = _unit_lane(
+                    a,
+                    v,
                     _wheelset(a, b, v),
                     _body(a, it, v),
                     (0.0, sg * dp, 0.0),
                     (s_j * a[ix(R_P + prm.P_LW, v)], sg * dp, -a[ix(R_P + prm.P_HTP, v)]),
-                    (
-                        a[ix(R_P + prm.P_KPX, v)],
-                        a[ix(R_P + prm.P_KPY, v)],
-                        a[ix(R_P + prm.P_KPZ, v)],
-                        a[ix(R_P + prm.P_CPX, v)],
-                        a[ix(R_P + prm.P_CPY, v)],
-                        a[ix(R_P + prm.P_CPZ, v)],
-                    ),
-                    a[ix(R_P + prm.P_S0P, v)],
-                    a[ix(R_CC + CC_KAPPA, v)],
-                    a[ix(R_P + prm.S_PDELTA, v)] != 0.0,
+                    PRIMARY_UNIT,
                 )
                 g = R_GF + b
                 a[ix(g + dofs.WY, v)] += fy
@@ -372,22 +364,14 @@ def batch_suspension(a):
             sg = 1.0 - 2.0 * side
             for v in range(W):
                 ds = a[ix(R_P + prm.P_DS, v)]
-                fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = unit_loads(
+                fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = _unit_lane(
+                    a,
+                    v,
                     _body(a, it, v),
                     _body(a, dofs.C0, v),
                     (0.0, sg * ds, a[ix(R_P + prm.P_HTS, v)]),
                     (s_i * a[ix(R_P + prm.P_LC, v)], sg * ds, -a[ix(R_P + prm.P_HCS, v)]),
-                    (
-                        a[ix(R_P + prm.P_KSX, v)],
-                        a[ix(R_P + prm.P_KSY, v)],
-                        a[ix(R_P + prm.P_KSZ, v)],
-                        a[ix(R_P + prm.P_CSX, v)],
-                        a[ix(R_P + prm.P_CSY, v)],
-                        a[ix(R_P + prm.P_CSZ, v)],
-                    ),
-                    a[ix(R_P + prm.P_S0S, v)],
-                    a[ix(R_CC + CC_KAPPA, v)],
-                    a[ix(R_P + prm.S_PDELTA, v)] != 0.0,
+                    SECONDARY_UNIT,
                 )
                 g = R_GF + it
                 a[ix(g + dofs.BY, v)] += fy
@@ -398,6 +382,28 @@ def batch_suspension(a):
                 _add_to_upper(a, R_GF + dofs.C0, v, fy, fz, mb_x, mb_y, mb_z)
         for v in range(W):
             _bump_stop_lane(a, it, s_i, v)
+
+
+#: parameter rows of a suspension unit: stiffness x, y, z, damping x, y, z, static length
+PRIMARY_UNIT = (prm.P_KPX, prm.P_KPY, prm.P_KPZ, prm.P_CPX, prm.P_CPY, prm.P_CPZ, prm.P_S0P)
+SECONDARY_UNIT = (prm.P_KSX, prm.P_KSY, prm.P_KSZ, prm.P_CSX, prm.P_CSY, prm.P_CSZ, prm.P_S0S)
+
+
+@njit(**JIT_INLINE)
+def _unit_lane(a, v, lower, upper, pa, pb, rows):
+    """equations.unit_loads of one suspension unit of lane ``v``, its parameters read from the
+    arena rows ``rows`` (:data:`PRIMARY_UNIT` or :data:`SECONDARY_UNIT`)."""
+    k = (
+        a[ix(R_P + rows[0], v)],
+        a[ix(R_P + rows[1], v)],
+        a[ix(R_P + rows[2], v)],
+        a[ix(R_P + rows[3], v)],
+        a[ix(R_P + rows[4], v)],
+        a[ix(R_P + rows[5], v)],
+    )
+    kappa = a[ix(R_CC + CC_KAPPA, v)]
+    return unit_loads(lower, upper, pa, pb, k, a[ix(R_P + rows[6], v)], kappa,
+                      a[ix(R_P + prm.S_PDELTA, v)] != 0.0)  # fmt: skip
 
 
 @njit(**JIT_INLINE)
