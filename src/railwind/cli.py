@@ -62,18 +62,29 @@ def simulate(
     plot: Annotated[Path | None, typer.Option(help="Write a PNG of the indices.")] = None,
     rrd: Annotated[Path | None, typer.Option(help="Write a rerun recording (.rrd).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    gust: Annotated[list[str] | None, typer.Option(
+        help="A Chinese-hat gust on the seed's turbulence (as railwind stress prints it); repeatable.",
+    )] = None,
+    turbulence_index: Annotated[int, typer.Option(help="With --gust: alternative turbulence k.")] = 0,
 ) -> None:
     """Simulate one constant-speed run and print its derailment indices."""
     from railwind.simulation import simulate as run
 
     try:
+        wind_series = None
+        if gust:  # railwind.analysis.stress.gust_wind_series: the path of the stress analysis
+            from railwind.analysis.stress import gust_wind_series, gusts_from_specs
+
+            wind_series = gust_wind_series(
+                gusts_from_specs(gust), wind_speed_ms=wind_speed_ms, wind_angle_deg=wind_angle_deg,
+                speed_kmh=speed_kmh, seed=seed, turbulence=turbulence, turbulence_index=turbulence_index)
         result = run(
             speed_kmh, radius_m=radius_m, cant_rad=cant_rad, wind_speed_ms=wind_speed_ms,
             wind_angle_deg=wind_angle_deg, turbulence=turbulence, wind_mode=wind_mode,
             wind_to=wind_to, irregularities=irregularities, creep=creep, duration_s=duration_s,
             dt_s=dt_s, seed=seed, preset_name=preset, switches=switches,
             eval_length_m=eval_length_m, kick_mm=kick_mm, aero_table=aero_table,
-            on_divergence="report",
+            on_divergence="report", wind_series=wind_series,
         )  # fmt: skip
     except ParameterError as exc:
         fail(str(exc))

@@ -354,3 +354,4 @@ def register(app: typer.Typer) -> None:
     app.command()(sweep)
     app.command()(cwc)
     app.command()(risk)
+    __import__("railwind.analysis.stress_cli", fromlist=["register"]).register(app)
