@@ -93,7 +93,7 @@ def _stress_parameters() -> list[inspect.Parameter]:
     b = GustBudget()
     spec: list[tuple[str, Any, Any]] = [
         ("optimizer", Annotated[str, typer.Option(help="cma | random | grid, or a comma list.")], "cma"),
-        ("evaluations", Annotated[int, typer.Option(help="Simulations per seed and optimiser.")], 48),
+        ("evaluations", Annotated[int, typer.Option(help="Simulations per seed and optimiser.")], 64),
         ("seeds", Annotated[str, typer.Option(help="Seeds: 0,1,2 or 0:19.")], "0"),
         ("out", Annotated[Path, typer.Option(help="Output folder (resumable).")], Path("out/stress")),
         ("n_gusts", Annotated[int, typer.Option(help="Gusts per run: 1 or 2.")], 1),

@@ -19,6 +19,7 @@ from railwind.envs import registration as _registration
 __all__ = [
     "SpeedAdvisoryEnv",
     "AdversarialWindEnv",
+    "AdversarialWindV1Env",
     "AdversarialWindWrapper",
     "ProtagonistWrapper",
     "Route",
@@ -34,6 +35,7 @@ _LAZY = {
     "AdversarialWindEnv": "railwind.envs.adversarial_wind",
     "AdversarialWindWrapper": "railwind.envs.adversarial_wind",
     "ProtagonistWrapper": "railwind.envs.adversarial_wind",
+    "AdversarialWindV1Env": "railwind.envs.adversarial_wind_v1",
     "Route": "railwind.envs.route",
     "Segment": "railwind.envs.route",
     "load_route": "railwind.envs.route",

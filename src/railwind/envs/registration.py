@@ -23,6 +23,7 @@ __all__ = ["ENV_IDS", "VECTOR_ENTRY_POINTS", "register_envs", "register_if_avail
 ENV_IDS: dict[str, str] = {
     "railwind/SpeedAdvisory-v0": "railwind.envs.speed_advisory:SpeedAdvisoryEnv",
     "railwind/AdversarialWind-v0": "railwind.envs.adversarial_wind:AdversarialWindEnv",
+    "railwind/AdversarialWind-v1": "railwind.envs.adversarial_wind_v1:AdversarialWindV1Env",
 }
 
 #: id -> entry point of a native vector env (``gymnasium.make_vec(..., "vector_entry_point")``)

@@ -78,7 +78,7 @@ def run_differential(
     *,
     seed: int = 0,
     optimizer: str = "cma",
-    evaluations: int = 48,
+    evaluations: int = 64,
     space: GustSpace | None = None,
     limit_set: str = "paper",
     out: str | Path | None = None,

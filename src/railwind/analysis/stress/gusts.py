@@ -52,8 +52,10 @@ __all__ = [
     "turbulence_rng",
 ]
 
-#: Route features a gust position refers to (constant-speed runs of railwind.simulate).
-FEATURES: tuple[str, ...] = ("window",)
+#: Features a gust position refers to: ``window`` (the opening of the statistics window of a
+#: railwind.simulate run) and the route features of railwind/AdversarialWind-v1 (``start``, the
+#: first ``transition``, the first ``curve``; arc length of the car CG).
+FEATURES: tuple[str, ...] = ("window", "start", "transition", "curve")
 #: Mean wind angles [deg] at which the cross-track projection is used (sin theta >= 0.17).
 ANGLE_RANGE_DEG = (10.0, 170.0)
 
@@ -178,8 +180,8 @@ class GustBudget:
         Largest integral of the sum over time, ``sum_i A_i D_i`` [m], > 0.
     """
 
-    peak_ms: float = 8.0
-    integral_m: float = 24.0
+    peak_ms: float = 10.0
+    integral_m: float = 30.0
 
     def __post_init__(self) -> None:
         for name, unit in (("peak_ms", "m/s"), ("integral_m", "m")):
@@ -372,6 +374,9 @@ def gust_wind_series(
     U = check_range("wind_speed_ms", wind_speed_ms, 0.0, 60.0, low_inclusive=True, unit="m/s")
     v = check_range("speed_kmh", speed_kmh, 0.0, 1000.0, unit="km/h") / 3.6
     gusts = tuple(gusts)
+    for g in gusts:
+        if g.feature != "window":  # route features exist only on the routes of the envs
+            raise ParameterError(f"gust feature={g.feature!r}: a railwind.simulate run has only 'window'")
     s_theta = math.sin(math.radians(theta))
 
     def series(t_s: np.ndarray, t_ramp_s: float, t_window_s: float) -> np.ndarray:

@@ -10,6 +10,7 @@ the missing tasks, and since every task is deterministic the table is the same.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -40,7 +41,9 @@ def space_from_dict(d: Mapping[str, Any]) -> GustSpace:
     return GustSpace(**d)
 
 
+@functools.lru_cache(maxsize=1)
 def _fingerprint() -> str:
+    # once per process: a task's key must not change while a run is under way
     from railwind.analysis.case import code_fingerprint
 
     h = hashlib.sha256(code_fingerprint().encode())
@@ -61,8 +64,10 @@ def _opt_seed(seed: int, optimizer: str) -> int:
     return int(np.random.SeedSequence([int(seed), OPTIMIZERS.index(optimizer)]).generate_state(1)[0] % 2**31)
 
 
-def run_task(task: dict[str, Any]) -> dict[str, Any]:
-    """Run one task (module level: it is pickled to workers)."""
+def run_task(item: tuple[str, dict[str, Any]]) -> dict[str, Any]:
+    """Run one ``(key, task)`` (module level: it is pickled to workers). The driver's key is
+    kept, so a worker never recomputes it."""
+    key, task = item
     t0 = time.perf_counter()
     opts, seed, ls = task["options"], int(task["seed"]), task["limit_set"]
     if task["kind"] == "baseline":
@@ -96,7 +101,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         )
         rec = {"history": runs}
     return {
-        "key": task_key(task),
+        "key": key,
         "task": task,
         **rec,
         "meta": {"elapsed_s": time.perf_counter() - t0, "pid": os.getpid()},
@@ -197,11 +202,11 @@ def _execute(tasks, store, engine, progress) -> tuple[dict[str, dict[str, Any]],
 
     keys = [task_key(t) for t in tasks]
     have = store.keys()
-    todo = [t for k, t in zip(keys, tasks, strict=True) if k not in have]
+    todo = [(k, t) for k, t in zip(keys, tasks, strict=True) if k not in have]
     bar = Progress(len(tasks), len(tasks) - len(todo), desc="stress", enabled=progress)
     try:
         # searches first: they are N times longer than the baselines
-        order = sorted(todo, key=lambda t: t["kind"] != "search")
+        order = sorted(todo, key=lambda kt: kt[1]["kind"] != "search")
         for _, rec in engine.map_unordered(run_task, order):
             store.put(rec)
             bar.update()
@@ -214,7 +219,7 @@ def run_stress(
     options: Mapping[str, Any] | None = None,
     *,
     optimizers: Sequence[str] | str = ("cma",),
-    evaluations: int = 48,
+    evaluations: int = 64,
     seeds: Sequence[int] | int = (0,),
     space: GustSpace | None = None,
     limit_set: str = "paper",
