@@ -33,8 +33,8 @@ def main() -> None:
 
     t0 = time.perf_counter()
     res = run_differential(
-        {"preset_name": "appendix2"},
-        {"preset_name": "loaded"},
+        {"preset": "appendix2"},
+        {"preset": "loaded"},
         seed=args.seed,
         optimizer=args.optimizer,
         evaluations=args.evaluations,

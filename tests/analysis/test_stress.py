@@ -237,8 +237,8 @@ def test_printed_gust_reproduces_through_railwind_simulate(tmp_path, compiled):
 
 def test_differential_margin_is_consistent(compiled):
     res = run_differential(
-        {**SHORT, "preset_name": "appendix2"},
-        {**SHORT, "preset_name": "loaded"},
+        {**SHORT, "preset": "appendix2"},
+        {**SHORT, "preset": "loaded"},
         optimizer="grid",
         evaluations=2,
         space=SMALL_SPACE,

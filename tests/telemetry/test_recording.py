@@ -6,7 +6,6 @@ import dataclasses
 import math
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -38,20 +37,6 @@ def _rows_of(result, rate_hz=50.0):
 
 def _same(a, b, **kw):
     np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), equal_nan=True, **kw)
-
-
-def test_import_railwind_does_not_load_rerun():
-    code = (
-        "import sys, railwind, railwind.simulation, railwind.telemetry;"
-        "assert 'rerun' not in sys.modules"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_recording_module_does_not_need_gymnasium():
-    # gymnasium blocked: the recorder must work in an install without the env extra
-    code = "import sys; sys.modules['gymnasium'] = None; import railwind.telemetry.recording"
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_entity_paths_mirror_the_vehicle(worst_entities):

@@ -1,90 +1,22 @@
 """``railwind stress``: option parsing only; the work is :func:`railwind.analysis.stress.run_stress`.
 
-The run options ("simulate options") are not written out here: they are derived from the
-signature and docstring of :func:`railwind.simulate` (every scalar keyword becomes a flag of the
-same name, ``--preset`` for ``preset_name``, as in ``railwind simulate``), each defaulting to
-"not given" so that the default stress scenario and then simulate's own defaults apply.
+The run options ("simulate options") are not written out here: every field of
+:class:`railwind.options.RunOptions` but ``seed`` becomes a flag through
+:func:`railwind.cli_options.add_run_options`, as on ``railwind simulate``; a flag not given
+leaves the default stress scenario (:data:`railwind.analysis.stress.DEFAULT_OPTIONS`) and then
+the RunOptions default in force.
 """
 
 from __future__ import annotations
 
 import inspect
 import json
-import re
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from railwind.analysis.cli import DaskLocal, Plots, Scheduler, ShowProgress, Workers, _fail, _guard
-
-#: simulate keywords that are not run options of a stress study (set by it, or not scalars)
-_NOT_OPTIONS = (
-    "seed",
-    "wind_series",
-    "on_divergence",
-    "record_state",
-    "params",
-    "record_every",
-    "check_dt",
-    "window_delay_s",
-)
-_FLAG_NAMES = {"preset_name": "preset"}
-_TYPES = {"float": float, "int": int, "bool": bool, "str": str}
-
-
-def _doc_help(doc: str) -> dict[str, str]:
-    """First sentence of each parameter's description in a (dedented) numpydoc docstring."""
-    out = {}
-    for m in re.finditer(r"^(\w+) : [^\n]*\n((?:    [^\n]*\n?)+)", doc, flags=re.M):
-        text = " ".join(line.strip() for line in m.group(2).splitlines())
-        out[m.group(1)] = text.split(". ")[0].rstrip(".") + "."
-    return out
-
-
-def _simulate_signature() -> tuple[list[tuple[str, str, Any]], str]:
-    """(name, annotation text, default) of simulate's parameters and its docstring, read from the
-    source with ``ast``: importing railwind.simulation (numba) would slow ``railwind --help``."""
-    import ast
-    import importlib.util
-
-    src = Path(importlib.util.find_spec("railwind.simulation").origin).read_text(encoding="utf-8")
-    fn = next(n for n in ast.parse(src).body if isinstance(n, ast.FunctionDef) and n.name == "simulate")
-    a = fn.args
-    pos = list(zip(a.args, [None] * (len(a.args) - len(a.defaults)) + list(a.defaults), strict=True))
-    out = []
-    for arg, default in [*pos, *zip(a.kwonlyargs, a.kw_defaults, strict=True)]:
-        value = None if default is None else ast.literal_eval(default)
-        out.append((arg.arg, ast.unparse(arg.annotation) if arg.annotation else "", value))
-    return out, ast.get_docstring(fn) or ""
-
-
-def simulate_option_parameters() -> list[inspect.Parameter]:
-    """Keyword-only parameters (typer options, default None) for simulate's scalar run options."""
-    from railwind.analysis.stress.objective import DEFAULT_OPTIONS
-
-    sig, doc = _simulate_signature()
-    helps = _doc_help(doc)
-    params = []
-    for name, ann, default in sig:
-        if name in _NOT_OPTIONS:
-            continue
-        typ = _TYPES.get(ann.split("|")[0].strip())
-        if typ is None:
-            continue
-        flag = "--" + _FLAG_NAMES.get(name, name).replace("_", "-")
-        decls = (f"{flag}/--no-{flag[2:]}",) if typ is bool else (flag,)
-        opt = typer.Option(
-            *decls,
-            help=f"{helps.get(name, '')} (default: {DEFAULT_OPTIONS.get(name, default)!r})",
-            rich_help_panel="Run options (railwind simulate)",
-        )
-        params.append(
-            inspect.Parameter(
-                name, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=Annotated[typ | None, opt]
-            )
-        )
-    return params
+from railwind.analysis.cli import _fail, _guard
 
 
 def _stress_parameters() -> list[inspect.Parameter]:
@@ -118,19 +50,28 @@ def _stress_parameters() -> list[inspect.Parameter]:
             Annotated[str, typer.Option(help="Limit set whose worst index is maximised.")],
             "paper",
         ),
-        ("workers", Workers, None),
-        ("scheduler", Scheduler, None),
-        ("dask_local", DaskLocal, None),
-        ("plots", Plots, True),
+        (
+            "workers",
+            Annotated[int | None, typer.Option(help="Local worker processes (default: all cores).")],
+            None,
+        ),
+        (
+            "scheduler",
+            Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:port.")],
+            None,
+        ),
+        (
+            "dask_local",
+            Annotated[int | None, typer.Option(help="Start a Dask LocalCluster with N workers.")],
+            None,
+        ),
+        ("plots", Annotated[bool, typer.Option("--plots/--no-plots", help="Write the PNG figures.")], True),
         (
             "record",
-            Annotated[
-                bool,
-                typer.Option("--record/--no-record", help="Rerun recording of the worst case (worst.rrd)."),
-            ],
+            Annotated[bool, typer.Option("--record/--no-record", help="Rerun recording of the worst case.")],
             True,
         ),
-        ("progress", ShowProgress, True),
+        ("progress", Annotated[bool, typer.Option("--progress/--no-progress", help="Progress lines.")], True),
         ("as_json", Annotated[bool, typer.Option("--json", help="Print a JSON object last.")], False),
     ]
     return [inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=d, annotation=a) for n, a, d in spec]
@@ -219,14 +160,32 @@ def _print(res) -> None:
     typer.echo(f"{len(res.files)} files in {res.out} ({res.n_computed} tasks computed, {res.wall_s:.1f} s)")
 
 
-def stress(**kwargs: Any) -> None:
+def _stress(run_options: dict, **kwargs: Any) -> None:
     """Search the worst Chinese-hat gusts within a budget (CMA-ES, random search, grid)."""
-    _run(**kwargs)
+    _run(**kwargs, **run_options)
 
 
-stress.__signature__ = inspect.Signature(_stress_parameters() + simulate_option_parameters())
+def _help_overrides() -> dict[str, str]:
+    from railwind.analysis.stress.objective import DEFAULT_OPTIONS
+    from railwind.cli_options import help_text
+
+    return {
+        n: f"{help_text(n, show_default=False)} Default: {v} (the stress scenario)."
+        for n, v in DEFAULT_OPTIONS.items()
+    }
+
+
+def _command():
+    from railwind.cli_options import add_run_options
+
+    run_opts = inspect.Parameter("run_options", inspect.Parameter.KEYWORD_ONLY, annotation=dict)
+    _stress.__signature__ = inspect.Signature([run_opts, *_stress_parameters()])
+    return add_run_options(exclude=("seed",), help_overrides=_help_overrides())(_stress)
+
+
+stress = _command()
 
 
 def register(app: typer.Typer) -> None:
     """Add ``stress`` to the ``railwind`` command line."""
-    app.command()(stress)
+    app.command(name="stress")(stress)

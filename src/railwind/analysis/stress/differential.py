@@ -1,7 +1,7 @@
 """Differential stress: the gust that breaks run A but not run B (same seed, same gust).
 
 A and B are two sets of run options of :func:`railwind.simulate` that differ in the vehicle
-(``preset_name="appendix2"`` against ``"loaded"``) or the speed; the rails and turbulence are
+(``preset="appendix2"`` against ``"loaded"``) or the speed; the rails and turbulence are
 those of the seed for both. The objective is
 
     m(gust) = min(I_A - 0.8, 0.8 - I_B),

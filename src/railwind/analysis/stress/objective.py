@@ -1,9 +1,8 @@
 """One gusted run and its worst index: the objective every optimiser maximises.
 
-The run options are those of :func:`railwind.simulate`, passed through as keywords (one source of
-truth: simulate's signature validates them; an unknown keyword is a ``TypeError`` naming the
-closest valid one). The stress analysis sets ``seed``, ``wind_series`` and ``on_divergence``
-itself.
+The run options are the fields of :class:`railwind.options.RunOptions` (one source of truth: an
+unknown name is a ``TypeError`` naming the closest valid one, a bad value a ``ParameterError``).
+The stress analysis sets ``seed``, ``wind_series`` and ``on_divergence`` itself.
 
 The *worst index* of a run for a limit set is ``0.8 max_c(value_c / limit_c)`` over the set's
 criteria (``0.8 (1 - min_relative_margin)``): for the paper's set (Q/P, offload, D, each
@@ -13,8 +12,6 @@ when a limit is reached. A run that derails, overturns or diverges scores at lea
 
 from __future__ import annotations
 
-import difflib
-import inspect
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -33,45 +30,39 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "wind_angle_deg": 90.0,
     "eval_length_m": 250.0,
 }
-#: Run options the analysis sets itself.
-RESERVED = ("seed", "wind_series", "on_divergence", "record_state")
 FAILED_INDEX = 1.0
 _FAILED = ("overturned", "derailed", "diverged")
 _HEADLINE = ("max_derailment_quotient", "max_offload_factor", "max_overturn_factor")
 
 
-def _simulate_defaults() -> dict[str, Any]:
-    from railwind.simulation import simulate
-
-    return {k: p.default for k, p in inspect.signature(simulate).parameters.items()}
-
-
 def resolve_options(options: Mapping[str, Any] | None = None, *, defaults: bool = True) -> dict[str, Any]:
     """The stress scenario's run options: :data:`DEFAULT_OPTIONS` updated by ``options``.
+
+    Keys and values are those of :class:`railwind.options.RunOptions` (validated there); the
+    result keeps only the options given or defaulted here, so the reproduction command stays short.
 
     Raises
     ------
     TypeError
-        A key that :func:`railwind.simulate` does not take (names the closest valid one).
+        A key that is no run option (names the closest valid one).
     ParameterError
-        A key the analysis sets itself (``seed``, ``wind_series``, ...).
+        A bad value, or ``seed`` (the analysis sets it: give seeds with ``seeds=``).
     """
-    valid = _simulate_defaults()
-    out = dict(DEFAULT_OPTIONS) if defaults else {}
-    for k, v in dict(options or {}).items():
-        if k in RESERVED:
-            raise ParameterError(f"run option {k!r} is set by the stress analysis; give seeds with seeds=")
-        if k not in valid:
-            close = difflib.get_close_matches(k, list(valid), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise TypeError(f"simulate() got an unexpected keyword argument {k!r}{hint}")
-        out[k] = v
+    from railwind.options import build
+
+    given = dict(options or {})
+    if "seed" in given:
+        raise ParameterError("run option 'seed' is set by the stress analysis; give seeds with seeds=")
+    out = {**(DEFAULT_OPTIONS if defaults else {}), **given}
+    build(None, out, where="simulate")  # validates names and values
     return out
 
 
 def option(options: Mapping[str, Any], name: str) -> Any:
-    """A run option's value, or simulate's default."""
-    return options[name] if name in options else _simulate_defaults()[name]
+    """A run option's value, or its :class:`~railwind.options.RunOptions` default."""
+    from railwind.options import default
+
+    return options[name] if name in options else default(name)
 
 
 def worst_index(result, limit_set: str = "paper") -> float:

@@ -16,7 +16,6 @@ from railwind.analysis.stress.gusts import Gust
 __all__ = ["paired_difference", "reproduce_command", "summarize", "write_outputs"]
 
 LIMIT_INDEX = 0.8
-_CLI_NAMES = {"preset_name": "preset"}  # simulate keyword -> `railwind simulate` flag
 
 
 def reproduce_command(
@@ -25,7 +24,7 @@ def reproduce_command(
     """The ``railwind simulate`` command of a gusted run (floats written exactly)."""
     args = ["railwind", "simulate"]
     for k, v in sorted(options.items()):
-        flag = "--" + _CLI_NAMES.get(k, k).replace("_", "-")
+        flag = "--" + k.replace("_", "-")  # railwind.cli_options.flag_name
         if isinstance(v, bool):
             args.append(flag if v else "--no-" + flag[2:])
         elif v is not None:
@@ -200,7 +199,9 @@ def _worst_evidence(
     gusts = [Gust(**g) for g in worst["gusts"]]
     k = worst["turbulence_index"]
     res = run_gusts(options, worst["seed"], gusts, turbulence_index=k, record_state=record)
-    t_ramp, _ = schedule(float(option(options, "speed_kmh")), res.params)
+    t_ramp, _ = schedule(
+        float(option(options, "speed_kmh")), res.params, wind_ramp_s=float(option(options, "wind_ramp_s"))
+    )
     t_win = float(res.summary["window_s"][0])
     tw = np.arange(int(math.ceil(res.config["duration_s"] / WIND_DT_S)) + 2) * WIND_DT_S
     kw = dict(

@@ -238,7 +238,7 @@ def run_stress(
     ----------
     options : mapping, optional
         Run options of :func:`railwind.simulate` (``speed_kmh``, ``wind_speed_ms``,
-        ``preset_name``, ...), on top of the default stress scenario
+        ``preset``, ...), on top of the default stress scenario
         (:data:`railwind.analysis.stress.DEFAULT_OPTIONS`). ``seed`` is not an option: the seeds
         are ``seeds``.
     optimizers : str or sequence of {"cma", "random", "grid"}
