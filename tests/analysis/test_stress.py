@@ -248,3 +248,17 @@ def test_differential_margin_is_consistent(compiled):
         assert h["margin"] == min(h["index_a"] - 0.8, 0.8 - h["index_b"])
     assert res.found == (res.index_a >= 0.8 > res.index_b)
     assert "--preset loaded" in res.commands["b"]
+
+
+def test_turbulence_seed_search_draws_other_realisations():
+    from railwind.analysis.stress.gusts import turbulence_rng
+
+    space = GustSpace(turbulence_seeds=3)
+    assert space.dim == 6
+    ks = {space.decode([0.5, 1.0, 0.5, 0.5, 0.5, u], 27.0)[1] for u in (0.0, 0.34, 0.7, 1.0)}
+    assert ks == {0, 1, 2}
+    # k = 0 is simulate's own turbulence stream; k > 0 are others, each fixed by (seed, k)
+    a0 = turbulence_rng(4, 0).uniform(size=4)
+    assert np.array_equal(a0, np.random.default_rng(np.random.SeedSequence(4).spawn(2)[1]).uniform(size=4))
+    assert not np.array_equal(a0, turbulence_rng(4, 1).uniform(size=4))
+    assert np.array_equal(turbulence_rng(4, 2).uniform(size=4), turbulence_rng(4, 2).uniform(size=4))
