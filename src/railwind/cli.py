@@ -49,18 +49,18 @@ def simulate(
     from railwind.simulation import simulate as run
 
     try:
-        wind_series = None
+        extra = {}
         if gust:  # railwind.analysis.stress.gust_wind_series: the path of the stress analysis
             from railwind.analysis.stress import gust_wind_series, gusts_from_specs
             from railwind.options import build
 
             o = build(None, run_options)
-            wind_series = gust_wind_series(
+            extra["wind_series"] = gust_wind_series(
                 gusts_from_specs(gust), wind_speed_ms=o.wind_speed_ms, wind_angle_deg=o.wind_angle_deg,
                 speed_kmh=o.speed_kmh, seed=o.seed, turbulence=o.turbulence,
                 turbulence_index=turbulence_index,
             )
-        result = run(**run_options, on_divergence="report", wind_series=wind_series)
+        result = run(**run_options, on_divergence="report", **extra)
     except ParameterError as exc:
         fail(str(exc))
     except SimulationDiverged as exc:
