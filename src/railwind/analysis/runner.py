@@ -7,13 +7,18 @@ they arrive; callers read the records back in their own (deterministic) order.
 from __future__ import annotations
 
 import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from railwind.analysis.case import Case, code_fingerprint, run_case
-from railwind.analysis.engine import Engine
+from railwind.analysis.engine import Engine, make_engine
 from railwind.analysis.progress import Progress
 from railwind.analysis.store import ResultStore
+from railwind.analysis.tables import write_toml
+from railwind.criteria import LimitSet, adopt_limit_sets, external_limit_sets
 from railwind.errors import ParameterError
 
 
@@ -21,8 +26,9 @@ class CaseFailed(RuntimeError):
     """A case raised an unexpected error; the finished cases stay in the store."""
 
 
-def _task(args: tuple[Case, str | None, bool]) -> dict[str, Any]:
-    case, rrd_path, unsafe_only = args
+def _task(args: tuple[Case, str | None, bool, tuple[LimitSet, ...]]) -> dict[str, Any]:
+    case, rrd_path, unsafe_only, limit_sets = args
+    adopt_limit_sets(limit_sets)  # the driver's registered sets: same columns and keys here
     try:
         return run_case(case, rrd_path=rrd_path, rrd_unsafe_only=unsafe_only)
     except ParameterError as exc:  # name the case: the worker's traceback is not shown
@@ -74,9 +80,10 @@ def execute(
     # Longest cases first (low speeds integrate more steps): the last ones to finish are then
     # short and the cores stay busy to the end. Ties keep the table order.
     order = sorted(todo, key=lambda k: -todo[k].estimated_steps)
+    extra = external_limit_sets()
     items = [
         (todo[k], None if rrd_dir is None else str(Path(rrd_dir) / f"{todo[k].label()}.rrd"),
-         rrd_unsafe_only)
+         rrd_unsafe_only, extra)
         for k in order
     ]  # fmt: skip
     unstored: dict[str, dict[str, Any]] = {}
@@ -88,6 +95,11 @@ def execute(
                         f"a worker ({record['meta'].get('host')}) runs different railwind code "
                         f"(fingerprint {record['meta'].get('code')}, here {code_fingerprint()}): "
                         "install the same version on every Dask worker"
+                    )
+                if record["key"] not in todo:  # e.g. a worker with other limit sets
+                    raise CaseFailed(
+                        f"a worker computed case key {record['key']}, not one of the keys asked "
+                        "for: its limit sets differ from this process's"
                     )
                 if record.get("store", True):
                     store.put(record)
@@ -102,3 +114,49 @@ def execute(
                              f"kept in {store.root} and a re-run resumes") from exc  # fmt: skip
     return [unstored[k] if k in unstored else store.get(k) for k in keys]
 
+
+
+@contextmanager
+def open_study(
+    out: str | os.PathLike,
+    config: Any,
+    toml: str,
+    header: str,
+    *,
+    engine: Engine | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    dask_local: int | None = None,
+) -> Iterator[tuple[Engine, ResultStore, Path]]:
+    """(engine, store, output folder) of a study, with its configuration written to ``toml``.
+
+    The engine is ``engine`` or one made from ``workers``/``scheduler``/``dask_local``; one made
+    here is closed on exit, a given one is left to its owner.
+    """
+    own = engine is None
+    eng = engine if engine is not None else make_engine(workers, scheduler, dask_local)
+    out_p = Path(out)
+    try:
+        out_p.mkdir(parents=True, exist_ok=True)
+        write_toml(config.to_dict(), out_p / toml, header=header)
+        yield eng, ResultStore(out_p), out_p
+    finally:
+        if own:
+            eng.close()
+
+
+def execute_with_progress(
+    cases: list[Case], store: ResultStore, engine: Engine, desc: str, progress: bool, **kwargs: Any
+) -> tuple[list[dict[str, Any]], int]:
+    """:func:`execute` with a progress bar; returns (records in the cases' order, how many were
+    already in the store)."""
+    have = store.keys()
+    n_skip = sum(1 for k in {c.key() for c in cases} if k in have)
+    note = store.explain_misses(cases) if n_skip < len(cases) and have else None
+    if note and progress:
+        print(f"{desc}: {note}", file=sys.stderr)
+    bar = Progress(len({c.key() for c in cases}), n_skip, desc=desc, enabled=progress)
+    try:
+        return execute(cases, store, engine, progress=bar, **kwargs), n_skip
+    finally:
+        bar.close()

@@ -1,0 +1,1072 @@
+"""Batched RK4: many independent vehicles per kernel call, vectorised across vehicles.
+
+Each vehicle (a *lane*) has its own state, parameters, speed, curvature, cant, irregularities and
+wind; they share the time step and the aerodynamic table. Lanes are grouped in blocks of
+:data:`W`; a block's data live in one flat *arena* in which row ``r`` of lane ``v`` sits at
+``r * W + v`` (struct-of-arrays with a compile-time lane stride), and every hot loop is
+``for v in range(W)`` over lanes with a straight-line body: contact, saturation, flange and
+bump-stop cases are selects, so LLVM vectorises the loops across vehicles (packed ``ymm``
+instructions; :func:`packed_instruction_counts`, the tests and ``benchmarks/bench_core.py``
+check the assembly).
+
+**Bit-identical lanes.** The loop bodies call the same small njit laws as the scalar kernel
+(``equations.unit_loads``, ``equations.wheelset_loads``, ``equations.call_constants``, ...),
+accumulate the generalised forces in the same order and use no fast-math, so a lane computes
+the same IEEE operations in the same order as
+:func:`railwind.physics.integrator.rk4_integrate` and gives the same bits. ``atan2`` and
+``cos``/``sin`` run in scalar loops with the scalar libm (no vector math library is involved),
+and the rail lookups are scalar too (faster here than gathers). The wind and rail inputs depend
+on time only, so the two mid-step stages share one evaluation, and a step's first stage reuses
+the previous step's last one when the two times are equal bit for bit.
+
+**Status per lane.** A lane stops at its first non-``OK`` state exactly as the scalar kernel
+does (status, step, rows and the ``events`` record of :mod:`railwind.physics.integrator`); the
+other lanes go on. A stopped lane is still computed (masked, not compacted) until all lanes of
+its block stop.
+
+**Threads.** :class:`BatchSimulator` splits the blocks over a thread pool; the kernel is
+``nogil``, so the threads run in parallel without numba's parallel layer (whose OpenMP backend
+breaks a later ``fork``, ecosystem notes). The pool is created lazily per process id, so a
+forked child makes its own.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from numba import njit
+
+from railwind.errors import ParameterError
+from railwind.physics.dofs import (
+    BPHI,
+    BPSI,
+    BTHETA,
+    BY,
+    BZ,
+    C0,
+    N_DOF,
+    N_STATE,
+    T0,
+    W0,
+    WPHI,
+    WPSI,
+    WY,
+    WZ,
+)
+from railwind.physics.equations import (
+    _DEG,
+    A_FD,
+    A_FL,
+    A_MOV,
+    A_WIND,
+    A_YAW,
+    JIT,
+    JIT_INLINE,
+    N_AERO,
+    N_WHEEL_ROWS,
+    W_FLANGE,
+    W_LIFT,
+    W_N,
+    W_P,
+    W_Q,
+    WIND_PAPER,
+    _point,
+    aero_hermite,
+    bump_stop_force,
+    call_constants,
+    unit_loads,
+    wheelset_loads,
+)
+from railwind.physics.integrator import (
+    DIVERGED_ACC,
+    DIVERGED_DISP,
+    EV_CHECKED_T,
+    EV_FIRST_LIFT_T,
+    EV_LIFT_STEPS,
+    EV_LIFT_TIMER,
+    EV_STATUS_T,
+    EV_STATUS_WHEEL,
+    IS_ANGLE,
+    N_EVENTS,
+    OVERTURN_LIFT_S,
+    OVERTURN_ROLL_RAD,
+    STATUS_DERAILED,
+    STATUS_DIVERGED,
+    STATUS_OK,
+    STATUS_OVERTURNED,
+)
+from railwind.physics.params import (
+    N_PARAMS,
+    P_A,
+    P_AREF_D,
+    P_AREF_L,
+    P_AREF_M,
+    P_BS_GAP,
+    P_BS_K,
+    P_CH,
+    P_CPX,
+    P_CPY,
+    P_CPZ,
+    P_CRZ,
+    P_CSX,
+    P_CSY,
+    P_CSZ,
+    P_DELTA0,
+    P_DF,
+    P_DP,
+    P_DS,
+    P_F11,
+    P_F12,
+    P_F22,
+    P_F33,
+    P_HCS,
+    P_HF,
+    P_HTP,
+    P_HTS,
+    P_IWY,
+    P_KF,
+    P_KPX,
+    P_KPY,
+    P_KPZ,
+    P_KRZ,
+    P_KSX,
+    P_KSY,
+    P_KSZ,
+    P_LAM,
+    P_LC,
+    P_LW,
+    P_MC,
+    P_MT,
+    P_MU,
+    P_MW,
+    P_PS,
+    P_R0,
+    P_RHO,
+    P_S0P,
+    P_S0S,
+    S_BUMP,
+    S_CONTACT,
+    S_CREEP,
+    S_CREEPV,
+    S_FLANGE,
+    S_GYRO,
+    S_PDELTA,
+    S_WINDMODE,
+    S_WINDTO,
+)
+from railwind.physics.simulator import V_MIN_MS, Chunk, Simulator
+
+JIT_BATCH = dict(JIT, nogil=True)
+
+# Lanes per block: the arena of a block is one flat array in which row r of lane v sits at
+# r * W + v. With W a compile-time constant every access of a loop is a constant offset from
+# one base pointer, so LLVM proves the rows independent and vectorises without runtime alias
+# checks (with a (rows, n) array of run-time stride it gave up: too many checks).
+W = 8
+# Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
+# generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
+R_XS = 0
+R_K1 = R_XS + N_STATE
+R_K2 = R_K1 + N_STATE
+R_K3 = R_K2 + N_STATE
+R_K4 = R_K3 + N_STATE
+R_X = R_K4 + N_STATE
+R_DX = R_X + N_STATE
+R_GF = R_DX + N_STATE
+R_P = R_GF + N_DOF
+R_MINV = R_P + N_PARAMS
+R_CC = R_MINV + N_DOF
+R_RAIL = R_CC + 12
+R_AER = R_RAIL + 32
+R_WHEEL = R_AER + N_AERO  # wheel row r, wheel k at R_WHEEL + 8 r + k
+R_EV = R_WHEEL + 8 * N_WHEEL_ROWS
+R_LANE = R_EV + N_EVENTS
+# per-lane scalars
+(
+    L_T,
+    L_T0,
+    L_SCAR0,
+    L_IRR_S0,
+    L_IRR_DS,
+    L_IRR_N,
+    L_IRR_IDX,
+    L_WIND_T0,
+    L_WIND_DT,
+    L_WIND_N,
+    L_ACTIVE,
+    L_SANE,
+    L_STATUS,
+    L_AERO_K,
+    L_TPREV,
+) = range(R_LANE, R_LANE + 15)
+N_ROWS = R_LANE + 15
+# Rows of the per-lane call constants (railwind.physics.equations.call_constants).
+N_CC = 12
+CC_V, CC_KAPPA, CC_THETA, CC_ANC, CC_GN = 0, 1, 3, 4, 5
+CC_INV_V, CC_INV_R0, CC_LAM_R0, CC_PS_KRZ, CC_COS, CC_SIN = 6, 7, 8, 9, 10, 11
+N_RAIL = 8  # rail values per wheelset: y_rL, y_rR, z_rL, z_rR and their slopes
+# Acceleration guard of each rate row (angles have a 10x larger bound, integrator.state_is_sane).
+_ACC_LIMIT = np.where(IS_ANGLE, 10.0 * DIVERGED_ACC, DIVERGED_ACC)
+
+
+@njit(**JIT_INLINE)
+def ix(row, v):
+    """Index of row ``row``, lane ``v`` in a block's arena."""
+    return row * W + v
+
+
+@njit(**JIT_BATCH)
+def batch_aero(a, lane0, wind_along, wind_vert, tab):
+    """equations.wind_sample and aero_loads for every lane at its time (row L_T), split into
+    vectorised loops (interpolation, dynamic pressure, table interpolation) around a scalar
+    loop with the scalar libm ``atan2``; the same operations as the scalar kernel.
+
+    Scratch: the rows A_FD, A_FL, A_MOV hold v_x, v_y, q until the loads overwrite them."""
+    for v in range(W):
+        u_t = (a[ix(L_T, v)] - a[ix(L_WIND_T0, v)]) / a[ix(L_WIND_DT, v)]
+        nw = int(a[ix(L_WIND_N, v)])
+        first = u_t <= 0.0
+        last = u_t >= nw - 1
+        kw = int(u_t) if (not first) & (not last) else 0
+        fw = u_t - kw
+        row = lane0 + v
+        a0, a1, w0, w1 = (
+            wind_along[row, kw],
+            wind_along[row, kw + 1],
+            wind_vert[row, kw],
+            wind_vert[row, kw + 1],
+        )
+        ua_in = a0 + fw * (a1 - a0)
+        uv_in = w0 + fw * (w1 - w0)
+        ua = wind_along[row, 0] if first else (wind_along[row, nw - 1] if last else ua_in)
+        uv = wind_vert[row, 0] if first else (wind_vert[row, nw - 1] if last else uv_in)
+        rho = a[ix(R_P + P_RHO, v)]
+        vx = ua * a[ix(R_CC + CC_COS, v)] - a[ix(R_CC + CC_V, v)]
+        vy = ua * a[ix(R_CC + CC_SIN, v)]
+        q_rel = 0.5 * rho * (vx * vx + vy * vy + uv * uv)
+        q_paper = 0.5 * rho * (ua * ua + uv * uv)
+        paper = int(a[ix(R_P + S_WINDMODE, v)]) == WIND_PAPER
+        a[ix(R_AER + A_WIND, v)] = ua
+        a[ix(R_AER + A_FD, v)], a[ix(R_AER + A_FL, v)] = vx, vy
+        a[ix(R_AER + A_MOV, v)] = q_paper if paper else q_rel
+    for v in range(W):  # atan2 does not vectorise without a vector libm: scalar, the scalar libm
+        if int(a[ix(R_P + S_WINDMODE, v)]) == WIND_PAPER:
+            yaw = a[ix(R_CC + CC_THETA, v)] * _DEG
+        else:
+            yaw = math.atan2(a[ix(R_AER + A_FL, v)], -a[ix(R_AER + A_FD, v)]) * _DEG
+            if yaw < 0.0:
+                yaw = -yaw
+        a[ix(R_AER + A_YAW, v)] = yaw
+    n = tab.shape[1]
+    for v in range(W):
+        a[ix(L_AERO_K, v)] = 0.0
+    for j in range(1, n - 1):  # the table interval: the count of the nodes below the angle
+        for v in range(W):
+            yaw = a[ix(R_AER + A_YAW, v)]
+            ang = 180.0 - yaw if yaw > 90.0 else yaw
+            a[ix(L_AERO_K, v)] += 1.0 if tab[0, j] < ang else 0.0
+    for v in range(W):
+        yaw = a[ix(R_AER + A_YAW, v)]
+        ang = 180.0 - yaw if yaw > 90.0 else yaw
+        cd, cl, cm = _aero_coefficients_lane(ang, int(a[ix(L_AERO_K, v)]), tab)
+        q = a[ix(R_AER + A_MOV, v)]
+        sgn = a[ix(R_P + S_WINDTO, v)]
+        a[ix(R_AER + A_FD, v)] = sgn * q * cd * a[ix(R_P + P_AREF_D, v)]
+        a[ix(R_AER + A_FL, v)] = q * cl * a[ix(R_P + P_AREF_L, v)]
+        a[ix(R_AER + A_MOV, v)] = sgn * q * cm * a[ix(R_P + P_AREF_M, v)]
+
+
+@njit(**JIT_INLINE)
+def _aero_coefficients_lane(ang, k, tab):
+    """equations.aero_coefficients with the interval ``k`` found by counting, as selects."""
+    n = tab.shape[1]
+    below = ang <= tab[0, 0]
+    above = ang >= tab[0, n - 1]
+    cd, cl, cm = aero_hermite(ang, k, tab)
+    cd = tab[1, 0] if below else (tab[1, n - 1] if above else cd)
+    cl = tab[2, 0] if below else (tab[2, n - 1] if above else cl)
+    cm = tab[3, 0] if below else (tab[3, n - 1] if above else cm)
+    return cd, cl, cm
+
+
+@njit(**JIT_INLINE)
+def _rails(irr, pi, nn, s0, ds, s):
+    """railwind.physics.irregularities.hermite_eval at arc length ``s`` [m] on profile ``pi``
+    of ``irr`` (n_profiles, M, 8): node j holds the four channel values then their slopes, so
+    one lookup reads two contiguous runs instead of sixteen rows. The same operations and rules
+    (zero fill before the start, NaN for NaN, hold at the end); returns y_rL, y_rR, z_rL, z_rR
+    [m] and their slopes [m/m] (as values, not stores into the arena: 2.5x faster)."""
+    inv_ds = 1.0 / ds
+    x = (s - s0) * inv_ds
+    if not x >= 0.0:  # before the start, or NaN
+        f = x if x != x else 0.0
+        return f, f, f, f, f, f, f, f
+    if x >= nn - 1:  # hold the last value beyond the end
+        j = nn - 1
+        return irr[pi, j, 0], irr[pi, j, 1], irr[pi, j, 2], irr[pi, j, 3], 0.0, 0.0, 0.0, 0.0
+    i = int(x)
+    t = x - i
+    t2 = t * t
+    h01 = t2 * (3.0 - 2.0 * t)
+    h10 = (t2 * t - 2.0 * t2 + t) * ds
+    h11 = (t2 * t - t2) * ds
+    d01 = 6.0 * (t - t2) * inv_ds
+    d10 = 3.0 * t2 - 4.0 * t + 1.0
+    d11 = 3.0 * t2 - 2.0 * t
+    y0, y1 = (
+        (irr[pi, i, 0], irr[pi, i, 1], irr[pi, i, 2], irr[pi, i, 3]),
+        (irr[pi, i + 1, 0], irr[pi, i + 1, 1], irr[pi, i + 1, 2], irr[pi, i + 1, 3]),
+    )
+    m0, m1 = (
+        (irr[pi, i, 4], irr[pi, i, 5], irr[pi, i, 6], irr[pi, i, 7]),
+        (irr[pi, i + 1, 4], irr[pi, i + 1, 5], irr[pi, i + 1, 6], irr[pi, i + 1, 7]),
+    )
+    d = (y1[0] - y0[0], y1[1] - y0[1], y1[2] - y0[2], y1[3] - y0[3])
+    return (
+        y0[0] + h01 * d[0] + h10 * m0[0] + h11 * m1[0],
+        y0[1] + h01 * d[1] + h10 * m0[1] + h11 * m1[1],
+        y0[2] + h01 * d[2] + h10 * m0[2] + h11 * m1[2],
+        y0[3] + h01 * d[3] + h10 * m0[3] + h11 * m1[3],
+        d01 * d[0] + d10 * m0[0] + d11 * m1[0],
+        d01 * d[1] + d10 * m0[1] + d11 * m1[1],
+        d01 * d[2] + d10 * m0[2] + d11 * m1[2],
+        d01 * d[3] + d10 * m0[3] + d11 * m1[3],
+    )
+
+
+@njit(**JIT_BATCH)
+def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
+    """Rail irregularities under every wheelset and the aerodynamic loads of each lane of the
+    block arena ``a`` at its time (row L_T); both depend on time only. ``lane0`` is the block's
+    first lane in the (n, Mw) wind arrays.
+
+    The rails are looked up lane by lane (scalar loads from a node-major copy): vectorised
+    across lanes the lookups are 20 gathers per wheelset, and that version measured about 3x
+    slower here (150 against 45 ns per lane and evaluation, same load) than this one."""
+    for v in range(W):
+        nn = int(a[ix(L_IRR_N, v)])
+        pi = int(a[ix(L_IRR_IDX, v)])
+        s0, ds = a[ix(L_IRR_S0, v)], a[ix(L_IRR_DS, v)]
+        s_car = a[ix(L_SCAR0, v)] + a[ix(R_CC + CC_V, v)] * (a[ix(L_T, v)] - a[ix(L_T0, v)])
+        lc, lw = a[ix(R_P + P_LC, v)], a[ix(R_P + P_LW, v)]
+        for iw in range(4):
+            s_i = 1.0 - 2.0 * (iw // 2)  # dofs.WHEELSET_BOGIE_SIGN
+            s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
+            rail = _rails(irr, pi, nn, s0, ds, s_car + s_i * lc + s_j * lw)
+            r = R_RAIL + N_RAIL * iw
+            for c in range(N_RAIL):
+                a[ix(r + c, v)] = rail[c]
+    batch_aero(a, lane0, wind_along, wind_vert, aero_tab)
+
+
+@njit(**JIT_INLINE)
+def _body(a, b, v):
+    """(y, z, phi, theta, psi) and rates of body block ``b`` of lane ``v`` (derivative input)."""
+    x, r = R_X + b, R_X + N_DOF + b
+    return (
+        a[ix(x + BY, v)],
+        a[ix(x + BZ, v)],
+        a[ix(x + BPHI, v)],
+        a[ix(x + BTHETA, v)],
+        a[ix(x + BPSI, v)],
+        a[ix(r + BY, v)],
+        a[ix(r + BZ, v)],
+        a[ix(r + BPHI, v)],
+        a[ix(r + BTHETA, v)],
+        a[ix(r + BPSI, v)],
+    )
+
+
+@njit(**JIT_INLINE)
+def _wheelset(a, b, v):
+    """The wheelset block ``b`` of lane ``v`` in the form of :func:`_body` (theta = 0)."""
+    x, r = R_X + b, R_X + N_DOF + b
+    return (
+        a[ix(x + WY, v)],
+        a[ix(x + WZ, v)],
+        a[ix(x + WPHI, v)],
+        0.0,
+        a[ix(x + WPSI, v)],
+        a[ix(r + WY, v)],
+        a[ix(r + WZ, v)],
+        a[ix(r + WPHI, v)],
+        0.0,
+        a[ix(r + WPSI, v)],
+    )
+
+
+@njit(**JIT_BATCH)
+def batch_suspension(a):
+    """Zero the generalised forces and add the primary and secondary units and the bump stops,
+    in the order of :func:`railwind.physics.equations.rhs_core` (the same sums, the same bits)."""
+    for r in range(N_DOF):
+        for v in range(W):
+            a[ix(R_GF + r, v)] = 0.0
+    for iw in range(4):
+        b = W0 + 4 * iw
+        # the dofs sign tables as arithmetic: a load from a global array hides that the
+        # block index is >= 0 and numba's index wraparound then blocks the vectoriser
+        it = T0 + 5 * (iw // 2)  # dofs.WHEELSET_BOGIE
+        s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
+        for side in range(2):
+            sg = 1.0 - 2.0 * side
+            for v in range(W):
+                dp = a[ix(R_P + P_DP, v)]
+                fy, fz, ma_x, _, ma_z, mb_x, mb_y, mb_z = unit_loads(
+                    _wheelset(a, b, v),
+                    _body(a, it, v),
+                    (0.0, sg * dp, 0.0),
+                    (s_j * a[ix(R_P + P_LW, v)], sg * dp, -a[ix(R_P + P_HTP, v)]),
+                    (
+                        a[ix(R_P + P_KPX, v)],
+                        a[ix(R_P + P_KPY, v)],
+                        a[ix(R_P + P_KPZ, v)],
+                        a[ix(R_P + P_CPX, v)],
+                        a[ix(R_P + P_CPY, v)],
+                        a[ix(R_P + P_CPZ, v)],
+                    ),
+                    a[ix(R_P + P_S0P, v)],
+                    a[ix(R_CC + CC_KAPPA, v)],
+                    a[ix(R_P + S_PDELTA, v)] != 0.0,
+                )
+                g = R_GF + b
+                a[ix(g + WY, v)] += fy
+                a[ix(g + WZ, v)] += fz
+                a[ix(g + WPHI, v)] += ma_x
+                a[ix(g + WPSI, v)] += ma_z
+                _add_to_upper(a, R_GF + it, v, fy, fz, mb_x, mb_y, mb_z)
+    for ib in range(2):
+        s_i = 1.0 if ib == 0 else -1.0
+        it = T0 + 5 * ib
+        for side in range(2):
+            sg = 1.0 - 2.0 * side
+            for v in range(W):
+                ds = a[ix(R_P + P_DS, v)]
+                fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = unit_loads(
+                    _body(a, it, v),
+                    _body(a, C0, v),
+                    (0.0, sg * ds, a[ix(R_P + P_HTS, v)]),
+                    (s_i * a[ix(R_P + P_LC, v)], sg * ds, -a[ix(R_P + P_HCS, v)]),
+                    (
+                        a[ix(R_P + P_KSX, v)],
+                        a[ix(R_P + P_KSY, v)],
+                        a[ix(R_P + P_KSZ, v)],
+                        a[ix(R_P + P_CSX, v)],
+                        a[ix(R_P + P_CSY, v)],
+                        a[ix(R_P + P_CSZ, v)],
+                    ),
+                    a[ix(R_P + P_S0S, v)],
+                    a[ix(R_CC + CC_KAPPA, v)],
+                    a[ix(R_P + S_PDELTA, v)] != 0.0,
+                )
+                g = R_GF + it
+                a[ix(g + BY, v)] += fy
+                a[ix(g + BZ, v)] += fz
+                a[ix(g + BPHI, v)] += ma_x
+                a[ix(g + BTHETA, v)] += ma_y
+                a[ix(g + BPSI, v)] += ma_z
+                _add_to_upper(a, R_GF + C0, v, fy, fz, mb_x, mb_y, mb_z)
+        for v in range(W):
+            _bump_stop_lane(a, it, s_i, v)
+
+
+@njit(**JIT_INLINE)
+def _add_to_upper(a, g, v, fy, fz, mb_x, mb_y, mb_z):
+    """The upper body's share of a unit (it receives -f), as in equations._add_unit."""
+    a[ix(g + BY, v)] -= fy
+    a[ix(g + BZ, v)] -= fz
+    a[ix(g + BPHI, v)] += mb_x
+    a[ix(g + BTHETA, v)] += mb_y
+    a[ix(g + BPSI, v)] -= mb_z
+
+
+@njit(**JIT_INLINE)
+def _bump_stop_lane(a, it, s_i, v):
+    """equations._add_bump_stop for lane ``v``, branch-free: a lane without a bump stop or
+    inside the dead band keeps its sums untouched (not even + 0.0, which turns -0.0 into 0.0)."""
+    hts, hcs, lc, kappa = (
+        a[ix(R_P + P_HTS, v)],
+        a[ix(R_P + P_HCS, v)],
+        a[ix(R_P + P_LC, v)],
+        a[ix(R_CC + CC_KAPPA, v)],
+    )
+    bt, bc = _body(a, it, v), _body(a, C0, v)
+    _, dty, _ = _point(bt[0], bt[1], bt[2], bt[3], bt[4], 0.0, 0.0, hts, kappa)
+    _, dcy, _ = _point(bc[0], bc[1], bc[2], bc[3], bc[4], s_i * lc, 0.0, -hcs, kappa)
+    f = bump_stop_force(dty, dcy, a[ix(R_P + P_BS_GAP, v)], a[ix(R_P + P_BS_K, v)])
+    on = (a[ix(R_P + S_BUMP, v)] != 0.0) & (f != 0.0)
+    gt, gc = R_GF + it, R_GF + C0
+    g0, g1, g2 = a[ix(gt + BY, v)], a[ix(gt + BPHI, v)], a[ix(gc + BY, v)]
+    g3, g4 = a[ix(gc + BPHI, v)], a[ix(gc + BPSI, v)]
+    a[ix(gt + BY, v)] = g0 + f if on else g0
+    a[ix(gt + BPHI, v)] = g1 + -hts * f if on else g1
+    a[ix(gc + BY, v)] = g2 - f if on else g2
+    a[ix(gc + BPHI, v)] = g3 - hcs * f if on else g3
+    a[ix(gc + BPSI, v)] = g4 - s_i * lc * f if on else g4
+
+
+@njit(**JIT_INLINE)
+def _contact_params(a, v):
+    """equations.contact_params of lane ``v``."""
+    return (
+        a[ix(R_P + P_R0, v)],
+        a[ix(R_P + P_A, v)],
+        a[ix(R_P + P_LAM, v)],
+        a[ix(R_P + P_MU, v)],
+        a[ix(R_P + P_F11, v)],
+        a[ix(R_P + P_F12, v)],
+        a[ix(R_P + P_F22, v)],
+        a[ix(R_P + P_F33, v)],
+        a[ix(R_P + P_DELTA0, v)],
+        a[ix(R_P + P_CH, v)],
+        a[ix(R_P + P_PS, v)],
+        a[ix(R_P + P_KRZ, v)],
+        a[ix(R_P + P_CRZ, v)],
+        a[ix(R_P + P_KF, v)],
+        a[ix(R_P + P_DF, v)],
+        a[ix(R_P + S_CREEPV, v)],
+        a[ix(R_P + P_IWY, v)],
+    )
+
+
+@njit(**JIT_BATCH)
+def batch_contact(a):
+    """Add the wheel-rail loads of every wheelset and write the wheel quantities of each lane,
+    as the contact loop of equations.rhs_core."""
+    for iw in range(4):
+        b = W0 + 4 * iw
+        r = R_RAIL + N_RAIL * iw
+        k = 2 * iw
+        for v in range(W):
+            x, xd = R_X + b, R_X + N_DOF + b
+            q = (
+                a[ix(x + WY, v)],
+                a[ix(x + WZ, v)],
+                a[ix(x + WPHI, v)],
+                a[ix(x + WPSI, v)],
+                a[ix(xd + WY, v)],
+                a[ix(xd + WZ, v)],
+                a[ix(xd + WPHI, v)],
+                a[ix(xd + WPSI, v)],
+            )
+            rail = (
+                a[ix(r, v)],
+                a[ix(r + 1, v)],
+                a[ix(r + 2, v)],
+                a[ix(r + 3, v)],
+                a[ix(r + 4, v)],
+                a[ix(r + 5, v)],
+                a[ix(r + 6, v)],
+                a[ix(r + 7, v)],
+            )
+            c = R_CC
+            kin = (
+                a[ix(c + CC_V, v)],
+                a[ix(c + CC_KAPPA, v)],
+                a[ix(c + CC_INV_V, v)],
+                a[ix(c + CC_INV_R0, v)],
+                a[ix(c + CC_LAM_R0, v)],
+                a[ix(c + CC_PS_KRZ, v)],
+            )
+            g_y, g_z, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr = wheelset_loads(
+                q,
+                rail,
+                kin,
+                _contact_params(a, v),
+                int(a[ix(R_P + S_CONTACT, v)]),
+                int(a[ix(R_P + S_CREEP, v)]),
+                a[ix(R_P + S_FLANGE, v)] != 0.0,
+                a[ix(R_P + S_GYRO, v)] != 0.0,
+            )
+            wh = R_WHEEL + k
+            a[ix(wh + 8 * W_N, v)], a[ix(wh + 8 * W_N + 1, v)] = nl, nr
+            a[ix(wh + 8 * W_LIFT, v)], a[ix(wh + 8 * W_LIFT + 1, v)] = lift_l, lift_r
+            a[ix(wh + 8 * W_P, v)], a[ix(wh + 8 * W_P + 1, v)] = pl, pr
+            a[ix(wh + 8 * W_Q, v)], a[ix(wh + 8 * W_Q + 1, v)] = ql, qr
+            a[ix(wh + 8 * W_FLANGE, v)], a[ix(wh + 8 * W_FLANGE + 1, v)] = ffl, ffr
+            mw = a[ix(R_P + P_MW, v)]
+            g = R_GF + b
+            a[ix(g + WY, v)] += g_y + mw * a[ix(c + CC_ANC, v)]
+            a[ix(g + WZ, v)] += g_z - mw * a[ix(c + CC_GN, v)]
+            a[ix(g + WPHI, v)] += g_phi
+            a[ix(g + WPSI, v)] += g_psi
+
+
+@njit(**JIT_BATCH)
+def batch_derivative(a):
+    """dx = f(t, x) of every lane of the block (equations.rhs_core): rows R_X -> R_DX, with the
+    rail and wind inputs of :func:`batch_inputs`; writes the wheel quantities."""
+    batch_suspension(a)
+    batch_contact(a)
+    for ib in range(2):
+        g = R_GF + T0 + 5 * ib
+        for v in range(W):
+            mt = a[ix(R_P + P_MT, v)]
+            a[ix(g + BY, v)] += mt * a[ix(R_CC + CC_ANC, v)]
+            a[ix(g + BZ, v)] -= mt * a[ix(R_CC + CC_GN, v)]
+    g = R_GF + C0
+    for v in range(W):
+        mc = a[ix(R_P + P_MC, v)]
+        a[ix(g + BY, v)] += mc * a[ix(R_CC + CC_ANC, v)] + a[ix(R_AER + A_FD, v)]
+        a[ix(g + BZ, v)] += -mc * a[ix(R_CC + CC_GN, v)] + a[ix(R_AER + A_FL, v)]
+        a[ix(g + BPHI, v)] -= a[ix(R_AER + A_MOV, v)]
+    for i in range(N_DOF):
+        for v in range(W):
+            a[ix(R_DX + i, v)] = a[ix(R_X + N_DOF + i, v)]
+            a[ix(R_DX + N_DOF + i, v)] = a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)]
+
+
+@njit(**JIT_BATCH)
+def batch_check(a, dt):
+    """:func:`railwind.physics.integrator.check_outcome` for every active lane on the state
+    R_XS with derivative R_K1: the same rules, lift timers and event updates; writes the lane's
+    status row (active lanes only)."""
+    for v in range(W):
+        a[ix(L_SANE, v)] = 1.0
+    for i in range(N_STATE):  # the divergence guards, vectorised across lanes
+        lim = _ACC_LIMIT[i - N_DOF] if i >= N_DOF else 0.0
+        for v in range(W):
+            xv, kv = a[ix(R_XS + i, v)], a[ix(R_K1 + i, v)]
+            within = abs(xv) <= DIVERGED_DISP if i < N_DOF else abs(kv) <= lim
+            ok = math.isfinite(xv) & math.isfinite(kv) & within
+            a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
+    for v in range(W):
+        if a[ix(L_ACTIVE, v)] != 0.0:
+            a[ix(L_STATUS, v)] = _check_lane(a, v, dt)
+
+
+@njit(**JIT_INLINE)
+def _check_lane(a, v, dt):
+    """The lift, derailment and overturning rules of check_outcome for lane ``v``."""
+    t = a[ix(L_T, v)]
+    e = R_EV
+    st = STATUS_OK
+    fresh = t > a[ix(e + EV_CHECKED_T, v)]
+    a[ix(e + EV_CHECKED_T, v)] = t
+    any_lift = False
+    for k in range(8):
+        if a[ix(R_WHEEL + 8 * W_N + k, v)] == 0.0:
+            any_lift = True
+            if a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + P_HF, v)]:
+                st = STATUS_DERAILED
+                a[ix(e + EV_STATUS_WHEEL, v)] = k
+    if any_lift and fresh:
+        a[ix(e + EV_LIFT_STEPS, v)] += 1.0
+        if math.isnan(a[ix(e + EV_FIRST_LIFT_T, v)]):
+            a[ix(e + EV_FIRST_LIFT_T, v)] = t
+    for b in range(2):
+        for side in range(2):
+            slot = e + EV_LIFT_TIMER + 2 * b + side
+            n_front = a[ix(R_WHEEL + 8 * W_N + 4 * b + side, v)]
+            n_rear = a[ix(R_WHEEL + 8 * W_N + 4 * b + 2 + side, v)]
+            if n_front == 0.0 and n_rear == 0.0:
+                if fresh:
+                    a[ix(slot, v)] += dt
+                if a[ix(slot, v)] >= OVERTURN_LIFT_S - 0.5 * dt and st == STATUS_OK:
+                    st = STATUS_OVERTURNED
+                    a[ix(e + EV_STATUS_WHEEL, v)] = 2 * b + side
+            else:
+                a[ix(slot, v)] = 0.0
+    if abs(a[ix(R_XS + C0 + BPHI, v)]) >= OVERTURN_ROLL_RAD and st == STATUS_OK:
+        st = STATUS_OVERTURNED
+        a[ix(e + EV_STATUS_WHEEL, v)] = -1
+    if a[ix(L_SANE, v)] == 0.0:
+        st = STATUS_DIVERGED  # overrides an outcome seen in the same step
+    return st
+
+
+# The row-by-row loops below run over whole row blocks (rows r0 .. r0 + m of all W lanes are
+# one contiguous run): a loop of 8 lanes is fully unrolled by LLVM and then left scalar.
+@njit(**JIT_INLINE)
+def _stage_input(a, h, rk):
+    """Derivative input R_X = R_XS + h * (stage rows ``rk``)."""
+    for j in range(N_STATE * W):
+        a[R_X * W + j] = a[R_XS * W + j] + h * a[rk * W + j]
+
+
+@njit(**JIT_INLINE)
+def _copy_rows(a, dst, src, n_rows):
+    for j in range(n_rows * W):
+        a[dst * W + j] = a[src * W + j]
+
+
+@njit(**JIT_BATCH)
+def _rk4_update(a, dt):
+    """The RK4 combination of the scalar kernel, applied to active lanes only (computed for all
+    lanes, vectorised; a stopped lane's state is put back from a copy)."""
+    stopped = False
+    for v in range(W):
+        stopped |= a[ix(L_ACTIVE, v)] == 0.0
+    if stopped:
+        _copy_rows(a, R_X, R_XS, N_STATE)
+    for j in range(N_STATE * W):
+        x = a[R_XS * W + j]
+        k1, k2, k3, k4 = a[R_K1 * W + j], a[R_K2 * W + j], a[R_K3 * W + j], a[R_K4 * W + j]
+        a[R_XS * W + j] = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if stopped:
+        for v in range(W):
+            if a[ix(L_ACTIVE, v)] == 0.0:
+                for i in range(N_STATE):
+                    a[ix(R_XS + i, v)] = a[ix(R_X + i, v)]
+
+
+@njit(**JIT_BATCH)
+def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
+    """Row ``row`` of the outputs for every lane of block ``blk`` (a stopped lane's rows past
+    its end are never read)."""
+    lo = blk * W
+    for v in range(W):
+        if record_state:
+            for i in range(N_STATE):
+                out_x[lo + v, row, i] = a[ix(R_XS + i, v)]
+        for r in range(N_WHEEL_ROWS):
+            for k in range(8):
+                out_wheel[lo + v, row, r, k] = a[ix(R_WHEEL + 8 * r + k, v)]
+        for r in range(N_AERO):
+            out_aero[lo + v, row, r] = a[ix(R_AER + r, v)]
+
+
+@njit(**JIT_INLINE)
+def _set_times(a, step, dt, h):
+    for v in range(W):
+        a[ix(L_T, v)] = a[ix(L_T0, v)] + step * dt
+        if h != 0.0:
+            a[ix(L_T, v)] = a[ix(L_T, v)] + h
+
+
+@njit(**JIT_INLINE)
+def _times_repeat(a):
+    """True if every lane's time equals, bit for bit, the time of the last stage evaluated
+    (t + dt of the previous step against t_start + (step + 1) dt: usually, not always, equal);
+    the inputs depend on time only, so they are reused, with the same bits."""
+    same = True
+    for v in range(W):
+        same &= a[ix(L_T, v)] == a[ix(L_TPREV, v)]
+    return same
+
+
+@njit(**JIT_BATCH)
+def rk4_batch(
+    arena,
+    blk0,
+    blk1,
+    n_steps,
+    dt,
+    irr,
+    wind_along,
+    wind_vert,
+    aero_tab,
+    record_every,
+    record_state,
+    out_x,
+    out_wheel,
+    out_aero,
+    steps,
+    rows,
+):
+    """Advance every lane of blocks ``blk0 .. blk1 - 1`` of ``arena`` (n_blocks, N_ROWS * W) by
+    up to ``n_steps`` RK4 steps of ``dt`` [s].
+
+    Lane ``v`` of block ``k`` does what :func:`railwind.physics.integrator.rk4_integrate` does
+    for one vehicle, with its state, parameters, inputs and events in the arena rows (filled by
+    :class:`BatchSimulator`). Row ``r`` of ``out_x`` (n, R, 62), ``out_wheel`` (n, R, 5, 8) and
+    ``out_aero`` (n, R, 5) receives step ``r * record_every``. Writes each lane's status (arena
+    row L_STATUS), ``steps`` done and ``rows`` written.
+    """
+    h2 = 0.5 * dt
+    for blk in range(blk0, blk1):
+        a = arena[blk]
+        lo = blk * W
+        for step in range(n_steps + 1):
+            _set_times(a, step, dt, 0.0)
+            _copy_rows(a, R_X, R_XS, N_STATE)
+            if step == 0 or not _times_repeat(a):  # else the last stage's inputs are these
+                batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
+            batch_derivative(a)
+            _copy_rows(a, R_K1, R_DX, N_STATE)
+            batch_check(a, dt)
+            if step % record_every == 0:
+                _record(a, blk, step // record_every, record_state, out_x, out_wheel, out_aero)
+            n_active = 0
+            for v in range(W):
+                if a[ix(L_ACTIVE, v)] != 0.0:
+                    if step % record_every == 0:
+                        rows[lo + v] = step // record_every + 1
+                    steps[lo + v] = step
+                    if a[ix(L_STATUS, v)] != STATUS_OK:
+                        a[ix(R_EV + EV_STATUS_T, v)] = a[ix(L_T, v)]
+                        a[ix(L_ACTIVE, v)] = 0.0
+                    else:
+                        n_active += 1
+            if n_active == 0 or step == n_steps:
+                break
+            _set_times(a, step, dt, h2)
+            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)  # both mid stages
+            _stage_input(a, h2, R_K1)
+            batch_derivative(a)
+            _copy_rows(a, R_K2, R_DX, N_STATE)
+            _stage_input(a, h2, R_K2)
+            batch_derivative(a)
+            _copy_rows(a, R_K3, R_DX, N_STATE)
+            _set_times(a, step, dt, dt)
+            _copy_rows(a, L_TPREV, L_T, 1)
+            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
+            _stage_input(a, dt, R_K3)
+            batch_derivative(a)
+            _copy_rows(a, R_K4, R_DX, N_STATE)
+            _rk4_update(a, dt)
+
+
+@njit(**JIT_BATCH)
+def _fill_call_constants(arena, speed, kappa, cant, theta_w):
+    """Per-call constants of every lane, with the scalar kernel's own function."""
+    p_lane = np.empty(N_PARAMS)
+    for lane in range(speed.shape[0]):
+        a = arena[lane // W]
+        v = lane % W
+        for k in range(N_PARAMS):
+            p_lane[k] = a[ix(R_P + k, v)]
+        cc = call_constants(p_lane, speed[lane], kappa[lane], cant[lane], theta_w[lane])
+        for j in range(N_CC):
+            a[ix(R_CC + j, v)] = cc[j]
+
+
+# ---------------------------------------------------------------------------------------------
+# The Python face
+# ---------------------------------------------------------------------------------------------
+_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A thread pool of this process (a forked child gets its own: threads do not survive fork)."""
+    key = (os.getpid(), threads)
+    if key not in _POOLS:
+        _POOLS[key] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="railwind-batch")
+    return _POOLS[key]
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    return len(a) == len(b) and all(
+        x is y or (isinstance(x, float) and x == y) for x, y in zip(a, b, strict=True)
+    )
+
+
+class BatchSimulator:
+    """Step many :class:`~railwind.physics.simulator.Simulator` objects together.
+
+    ``advance`` does for every vehicle what ``Simulator.advance`` does, with the same bits, in
+    kernel calls that vectorise across vehicles, the blocks of :data:`W` vehicles spread over
+    threads. The simulators stay the owners of their state, time, arc length, events, inputs
+    and parameters: they are read before and written back after each call, so a lane can be
+    reset or changed through its ``Simulator`` between calls (new irregularities or wind are
+    repacked on the next call; a profile shared by several simulators is stored once).
+
+    Parameters
+    ----------
+    sims : sequence of Simulator
+        The vehicles; they must share ``dt_s`` and the aerodynamic table.
+    threads : int, optional
+        Worker threads (default: the number of CPUs, at most the number of blocks). The kernel
+        releases the GIL; no numba parallel layer is involved, so ``fork`` stays safe.
+    """
+
+    def __init__(self, sims: Sequence[Simulator], *, threads: int | None = None) -> None:
+        sims = list(sims)
+        if not sims:
+            raise ParameterError("sims must hold at least one Simulator")
+        self.dt_s = sims[0].dt_s
+        self._aero_tab = sims[0]._aero_tab
+        for i, s in enumerate(sims):
+            if s.dt_s != self.dt_s:
+                raise ParameterError(f"sims[{i}].dt_s={s.dt_s!r} differs from sims[0].dt_s={self.dt_s!r}")
+            if not np.array_equal(s._aero_tab, self._aero_tab):
+                raise ParameterError(f"sims[{i}] has a different aerodynamic table from sims[0]")
+        self.sims = sims
+        self.n_blocks = -(-len(sims) // W)
+        n_cpu = os.cpu_count() or 1
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise ParameterError(f"threads={threads!r} is not allowed; use an integer >= 1")
+        self.threads = max(1, min(threads if threads is not None else n_cpu, self.n_blocks))
+        self._arena = np.zeros((self.n_blocks, N_ROWS * W))
+        self._keys: list[tuple] = []
+
+    def __len__(self) -> int:
+        return len(self.sims)
+
+    def _lane_sim(self, lane: int) -> Simulator:
+        return self.sims[lane if lane < len(self.sims) else 0]  # padding lanes copy lane 0
+
+    def _pack_inputs(self) -> None:
+        """Irregularities (one copy per distinct profile) and wind of every lane; repacked
+        only when a simulator's inputs changed."""
+        keys = [
+            (
+                s.irregularities,
+                s.wind,
+                s.wind.along_ms,
+                s.wind.vertical_ms,
+                s.wind.t0_s,
+                s.wind.dt_s,
+                s.wind.angle_deg,
+                s._irr[2],
+            )
+            for s in self.sims
+        ]
+        if len(keys) == len(self._keys) and all(_same(k, k0) for k, k0 in zip(keys, self._keys, strict=True)):
+            return
+        self._keys = keys
+        n_lanes = self.n_blocks * W
+        profiles: dict[int, int] = {}
+        self._profile_of = [
+            profiles.setdefault(id(self._lane_sim(j)._irr[2]), len(profiles)) for j in range(n_lanes)
+        ]
+        m = max(s._irr[2].shape[1] for s in self.sims)
+        self._irr = np.zeros((len(profiles), m, 2 * 4))  # node-major: values then slopes
+        for j in range(n_lanes):
+            sim, i = self._lane_sim(j), self._profile_of[j]
+            k = sim._irr[2].shape[1]
+            self._irr[i, :k, :4], self._irr[i, :k, 4:] = sim._irr[2].T, sim._irr[3].T
+        mw = max(2, max(s.wind.along_ms.shape[0] for s in self.sims))
+        self._wind_along, self._wind_vert = np.zeros((n_lanes, mw)), np.zeros((n_lanes, mw))
+        for j in range(n_lanes):
+            w = self._lane_sim(j).wind
+            self._wind_along[j, : w.along_ms.shape[0]] = w.along_ms
+            self._wind_vert[j, : w.vertical_ms.shape[0]] = w.vertical_ms
+
+    def _pack_lanes(self) -> np.ndarray:
+        """State, parameters, events and per-lane inputs into the arena; returns theta_w."""
+        n_lanes = self.n_blocks * W
+        theta = np.empty(n_lanes)
+        for j in range(n_lanes):
+            sim = self._lane_sim(j)
+            a = self._arena[j // W].reshape(N_ROWS, W)
+            v = j % W
+            a[R_XS : R_XS + N_STATE, v] = sim.x
+            a[R_P : R_P + N_PARAMS, v] = sim._p
+            a[R_MINV : R_MINV + N_DOF, v] = sim._minv
+            a[R_EV : R_EV + N_EVENTS, v] = sim.events
+            s0, ds, val, _ = sim._irr
+            w = sim.wind
+            a[L_T0 : L_STATUS + 1, v] = (
+                sim.t_s,
+                sim.s_m,
+                s0,
+                ds,
+                val.shape[1],
+                self._profile_of[j],
+                w.t0_s,
+                w.dt_s,
+                w.along_ms.shape[0],
+                float(j < len(self.sims)),
+                1.0,
+                STATUS_OK,
+            )
+            theta[j] = math.radians(w.angle_deg)
+        return theta
+
+    def advance(
+        self,
+        n_steps: int,
+        speed_ms: float | np.ndarray,
+        kappa_1m: float | np.ndarray,
+        cant_rad: float | np.ndarray,
+        *,
+        record_every: int = 1,
+        record_state: bool = True,
+    ) -> list[Chunk]:
+        """Integrate ``n_steps`` RK4 steps of every vehicle at its constant speed [m/s],
+        curvature [1/m] and cant [rad] (scalars or one value per vehicle); return one
+        :class:`~railwind.physics.simulator.Chunk` per vehicle, as ``Simulator.advance`` does."""
+        n, n_lanes = len(self.sims), self.n_blocks * W
+        per_lane = []
+        for a in (speed_ms, kappa_1m, cant_rad):
+            arr = np.broadcast_to(np.asarray(a, dtype=np.float64), (n,))
+            per_lane.append(np.concatenate([arr, np.full(n_lanes - n, arr[0])]))
+        speed, kappa, cant = per_lane
+        bad = ~(speed >= V_MIN_MS) | ~np.isfinite(speed)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ParameterError(
+                f"speed_ms[{i}]={float(speed[i])!r} is below the minimum speed {V_MIN_MS} m/s at which "
+                "the creep dynamics are integrated; allowed range [1, inf) m/s"
+            )
+        n_steps, record_every = int(n_steps), int(record_every)
+        self._pack_inputs()
+        theta = self._pack_lanes()
+        _fill_call_constants(self._arena, speed, kappa, cant, theta)
+        rows = n_steps // record_every + 1
+        # lane-major, so each lane's record is contiguous (as a Simulator's chunk would be)
+        out_x = np.empty((n_lanes, rows if record_state else 1, N_STATE))
+        out_wheel = np.empty((n_lanes, rows, N_WHEEL_ROWS, 8))
+        out_aero = np.empty((n_lanes, rows, N_AERO))
+        steps, nrec = np.zeros(n_lanes, dtype=np.int64), np.zeros(n_lanes, dtype=np.int64)
+        args = (
+            n_steps,
+            self.dt_s,
+            self._irr,
+            self._wind_along,
+            self._wind_vert,
+            self._aero_tab,
+            record_every,
+            record_state,
+            out_x,
+            out_wheel,
+            out_aero,
+            steps,
+            nrec,
+        )
+        cuts = np.linspace(0, self.n_blocks, self.threads + 1).round().astype(int)
+        if self.threads == 1:
+            rk4_batch(self._arena, 0, self.n_blocks, *args)
+        else:
+            jobs = [
+                _pool(self.threads).submit(rk4_batch, self._arena, int(b0), int(b1), *args)
+                for b0, b1 in zip(cuts[:-1], cuts[1:], strict=True)
+                if b1 > b0
+            ]
+            for job in jobs:
+                job.result()
+        return self._unpack(
+            n_steps, speed, record_every, record_state, out_x, out_wheel, out_aero, steps, nrec
+        )
+
+    def _unpack(
+        self, n_steps, speed, record_every, record_state, out_x, out_wheel, out_aero, steps, nrec
+    ) -> list[Chunk]:
+        """Write state, time, arc length and events back to the simulators; build the chunks."""
+        chunks = []
+        for j, sim in enumerate(self.sims):
+            a = self._arena[j // W].reshape(N_ROWS, W)
+            v = j % W
+            st, r, k = int(a[L_STATUS, v]), int(nrec[j]), int(steps[j])
+            t0 = sim.t_s
+            sim.x[:] = a[R_XS : R_XS + N_STATE, v]
+            sim.events[:] = a[R_EV : R_EV + N_EVENTS, v]
+            sim.t_s += k * sim.dt_s
+            sim.s_m += k * sim.dt_s * float(speed[j])
+            t = t0 + np.arange(r) * record_every * sim.dt_s
+            x_rec = out_x[j, :r] if record_state else sim.x[None, :].copy()
+            status_t = float(sim.events[EV_STATUS_T]) if st != STATUS_OK else math.nan
+            chunks.append(Chunk(t, x_rec, out_wheel[j, :r], out_aero[j, :r], st, status_t))
+        return chunks
+
+
+def packed_instruction_counts(stage) -> dict[str, int]:
+    """Vector instruction counts of a fresh (uncached) compile of a block stage such as
+    :func:`batch_contact`: packed double arithmetic on ``ymm``/``zmm`` registers (across
+    lanes) against scalar double arithmetic. For the tests and the benchmark."""
+    import re
+
+    fresh = njit(**dict(JIT_BATCH, cache=False))(stage.py_func)
+    fresh(np.ones(N_ROWS * W))
+    asm = next(iter(fresh.inspect_asm().values()))
+    arith = r"(?:add|sub|mul|div|sqrt|min|max|fmadd\w*)"
+    return {
+        "packed": len(re.findall(rf"\bv{arith}pd\s[^\n]*%[yz]mm", asm)),
+        "zmm": len(re.findall(rf"\bv{arith}pd\s[^\n]*%zmm", asm)),
+        "scalar": len(re.findall(rf"\bv{arith}sd\s", asm)),
+    }
