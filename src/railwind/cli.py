@@ -40,12 +40,27 @@ def simulate(
     ] = False,
     rrd: Annotated[Path | None, typer.Option(help="Write a rerun recording (.rrd).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    gust: Annotated[list[str] | None, typer.Option(
+        help="A Chinese-hat gust on the seed's turbulence (as railwind stress prints it); repeatable.",
+    )] = None,
+    turbulence_index: Annotated[int, typer.Option(help="With --gust: alternative turbulence k.")] = 0,
 ) -> None:
     """Simulate one constant-speed run and print its derailment indices."""
     from railwind.simulation import simulate as run
 
     try:
-        result = run(**run_options, on_divergence="report")
+        extra = {}
+        if gust:  # railwind.analysis.stress.gust_wind_series: the path of the stress analysis
+            from railwind.analysis.stress import gust_wind_series, gusts_from_specs
+            from railwind.options import build
+
+            o = build(None, run_options)
+            extra["wind_series"] = gust_wind_series(
+                gusts_from_specs(gust), wind_speed_ms=o.wind_speed_ms, wind_angle_deg=o.wind_angle_deg,
+                speed_kmh=o.speed_kmh, seed=o.seed, turbulence=o.turbulence,
+                turbulence_index=turbulence_index,
+            )
+        result = run(**run_options, on_divergence="report", **extra)
     except ParameterError as exc:
         fail(str(exc))
     except SimulationDiverged as exc:
