@@ -250,8 +250,13 @@ def test_cwc_rule_posts_the_fastest_grid_speed_with_the_margin_or_holds():
     rule = CWCRule(_synthetic_cwc(), margin=0.1)
     # empty, 90 deg to the left: U_crit(V) = 17 - 0.1 V; need 1.1 * 8 = 8.8 -> V <= 82 -> 80
     assert rule.restriction_kmh(8.0, 90.0, "empty") == 80.0
-    # 75 deg: halfway between 60 (U_crit 21 - 0.1 V) and 90: 19 - 0.1 V >= 8.8 -> 100
-    assert rule.restriction_kmh(8.0, 75.0, "empty") == 100.0
+    # 75 deg, between 60 (U_crit 21 - 0.1 V) and 90 (17 - 0.1 V): the envelope reads 90 deg's;
+    # linear: 19 - 0.1 V >= 8.8 -> 100
+    assert rule.restriction_kmh(8.0, 75.0, "empty") == 80.0
+    linear = CWCRule(_synthetic_cwc(), margin=0.1, interpolation="linear")
+    assert linear.restriction_kmh(8.0, 75.0, "empty") == 100.0
+    assert rule.restriction_kmh(8.0, 60.0, "empty") == 120.0  # on a table direction: 21 - 12 >= 8.8
+    assert rule.restriction_kmh(8.0, 50.0, "empty") == 120.0  # outside: the nearest, 60 deg
     assert rule.restriction_kmh(8.0, -90.0, "empty") == 70.0  # right side: 16 - 0.1 V
     assert rule.restriction_kmh(8.0, 90.0, "loaded") == 120.0
     assert rule.restriction_kmh(12.0, 90.0, "empty") is None  # 13.2 > U_crit(40) = 13: hold

@@ -12,9 +12,10 @@ follow a route whose curvature, cant and relative wind angle change along it).
 
 **The rule** (:class:`CWCRule`): when the train approaches the home signal, the wind-warning
 system posts the highest speed V of the 10 km/h grid with U_crit(V, theta) >= (1 + margin) U,
-U the anemometer's mean wind and theta its direction; if no grid speed qualifies, the train is
-held. The posted restriction stands for the whole passage (a speed restriction is not changed
-under a running train), so the rule is a constant action: :class:`CWCRulePolicy` latches it at
+U the anemometer's mean wind and theta its direction (between two of the table's directions the
+lower of their two curves); if no grid speed qualifies, the train is held. The posted
+restriction stands for the whole passage (a speed restriction is not changed under a running
+train), so the rule is a constant action: :class:`CWCRulePolicy` latches it at
 the first observation of an episode. Both the study (``benchmarks/v1_task_study.py``) and the
 agents (``agents/``) use these classes.
 """
@@ -132,10 +133,19 @@ class CWCRule:
         A :func:`v1_cwc_table` result (CSV or frame); default :data:`DEFAULT_CWC_TABLE`.
     margin : float
         Wind margin m >= 0: a speed qualifies if U_crit >= (1 + m) U.
+    interpolation : {"envelope", "linear"}
+        How U_crit is read between the table's wind directions (:meth:`u_crit_at`). The
+        envelope is the conservative reading: on level 0, 500 episodes, the linear one let one
+        episode through at 0.83 (the curve falls steeply between -60 and -90 deg).
     """
 
-    def __init__(self, table: Any = None, margin: float = 0.1) -> None:
+    def __init__(self, table: Any = None, margin: float = 0.1, interpolation: str = "envelope") -> None:
         import pandas as pd
+
+        from railwind.errors import check_choice
+
+        check_choice("interpolation", interpolation, ("envelope", "linear"))
+        self.interpolation = interpolation
 
         if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0.0):
             raise ParameterError(f"margin={margin!r} must be a finite number >= 0")
@@ -153,14 +163,22 @@ class CWCRule:
             self.u_crit[str(load)] = grid.to_numpy()
 
     def u_crit_at(self, direction_deg: float, load: str) -> np.ndarray:
-        """U_crit [m/s] at each table speed for a wind blowing to ``direction_deg``: linear
-        between the table's directions on the same side, the nearest one outside them."""
+        """U_crit [m/s] at each table speed for a wind blowing to ``direction_deg``: with
+        ``interpolation="envelope"`` (default) the lower of the two table directions that bracket
+        it on its side, with ``"linear"`` the linear interpolation between them; outside the
+        table's directions the nearest one."""
         grid = self.u_crit[load]
         side = self.directions > 0.0 if direction_deg > 0.0 else self.directions < 0.0
         dirs, cols = self.directions[side], grid[:, side]
         if dirs.size == 0:
             raise ParameterError(f"the CWC table has no direction on the side of {direction_deg!r} deg")
-        return np.array([np.interp(direction_deg, dirs, row) for row in cols])
+        if self.interpolation == "linear":
+            return np.array([np.interp(direction_deg, dirs, row) for row in cols])
+        j = int(np.searchsorted(dirs, direction_deg))
+        lo, hi = max(0, j - 1), min(dirs.size - 1, j)
+        if dirs[min(j, dirs.size - 1)] == direction_deg:  # on a table direction
+            lo = hi = min(j, dirs.size - 1)
+        return np.minimum(cols[:, lo], cols[:, hi])
 
     def restriction_kmh(self, wind_ms: float, direction_deg: float, load: str) -> float | None:
         """The posted speed [km/h] (a table speed), or None: hold."""
