@@ -104,6 +104,19 @@ def route_features(route) -> dict[str, float]:
     return out
 
 
+
+def _drive(env: SpeedAdvisoryEnv, policy: Any, obs: Any) -> tuple[float, dict[str, Any]]:
+    """Run ``env`` under ``policy`` from observation ``obs`` to the episode's end; return the
+    worst index of the episode (steps that diverged do not count) and the last info."""
+    worst, info, done = 0.0, {}, False
+    while not done:
+        obs, _, term, trunc, info = env.step(policy(obs, env))
+        if info["outcome"] != "diverged":
+            worst = max(worst, info["derailment_quotient"], info["offload_factor"],
+                        info["overturn_factor"])  # fmt: skip
+        done = term or trunc
+    return float(worst), info
+
 class _GustedWind:
     """The episode wind plus the planned gusts (horizontal vector sum, as v0's step gust).
 
@@ -292,16 +305,8 @@ class AdversarialWindV1Env(gym.Env):
         s0 = self.features[self.config["gust_feature"]]
         if gusts:
             env._wind = _GustedWind(env._wind, env, gusts, [s0 + g.position_m for g in gusts])
-        obs, worst, info = self._inner_obs, 0.0, {}
-        done = False
-        while not done:
-            obs, _, term, trunc, info = env.step(self._policy(obs, env))
-            if info["outcome"] != "diverged":
-                worst = max(
-                    worst, info["derailment_quotient"], info["offload_factor"], info["overturn_factor"]
-                )
-            done = term or trunc
-        return {"worst_index": float(worst), "info": info}
+        worst, info = _drive(env, self._policy, self._inner_obs)
+        return {"worst_index": worst, "info": info}
 
     def baseline(self) -> float:
         """The no-gust worst index of the current episode's seed (cached)."""
@@ -313,14 +318,7 @@ class AdversarialWindV1Env(gym.Env):
             self._shadow = SpeedAdvisoryEnv(dict(self.train_env.config))
         shadow = self._shadow
         obs, _ = shadow.reset(seed=key)
-        worst, done = 0.0, False
-        while not done:
-            obs, _, term, trunc, info = shadow.step(self._policy(obs, shadow))
-            if info["outcome"] != "diverged":
-                worst = max(
-                    worst, info["derailment_quotient"], info["offload_factor"], info["overturn_factor"]
-                )
-            done = term or trunc
+        worst, _ = _drive(shadow, self._policy, obs)
         if self.config["baseline_cache"]:
             self._baselines[key] = {"worst_index": float(worst)}
             while len(self._baselines) > self.config["baseline_cache"]:

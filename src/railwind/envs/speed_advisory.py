@@ -354,6 +354,8 @@ class SpeedAdvisoryEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 10}
+    #: the config keys (default_config and config_doc read them; a variant sets its own table)
+    config_fields = FIELDS
 
     def __init__(
         self,
@@ -420,12 +422,12 @@ class SpeedAdvisoryEnv(gym.Env):
     @classmethod
     def default_config(cls) -> dict[str, Any]:
         """The default configuration (a new dict; keys are the only valid config keys)."""
-        return {k: f.default for k, f in FIELDS.items()}
+        return {k: f.default for k, f in cls.config_fields.items()}
 
     @classmethod
     def config_doc(cls) -> dict[str, str]:
         """One line of documentation per config key."""
-        return {k: f.doc for k, f in FIELDS.items()}
+        return {k: f.doc for k, f in cls.config_fields.items()}
 
     @property
     def dt(self) -> float:
@@ -850,7 +852,8 @@ class SpeedAdvisoryEnv(gym.Env):
         np.minimum(out, self._obs_high, out=out)
         return out
 
-    def _info(self) -> dict[str, Any]:
+    def _base_info(self) -> dict[str, Any]:
+        """The info keys every speed-advisory variant reports."""
         sim = self.sim
         qp, off, ovt, lifted = self._indices
         return {
@@ -868,8 +871,10 @@ class SpeedAdvisoryEnv(gym.Env):
             "wind_angle_deg": self._wind_angle,
             "wind_side": self._wind_side,
             "irregularities": self._level,
-            "standstill_model": self._standstill_model,
         }
+
+    def _info(self) -> dict[str, Any]:
+        return {**self._base_info(), "standstill_model": self._standstill_model}
 
     def render(self) -> str | np.ndarray | None:
         """``"ansi"``: a status line; ``"rgb_array"``: a 96 x 320 dashboard image (speed against

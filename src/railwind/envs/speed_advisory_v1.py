@@ -88,23 +88,21 @@ def _v1_fields() -> dict[str, Field]:
     shared = {k: V0_FIELDS[k] for k in ("physics_dt_s", "switches", "creep", "irregularity_channels",
                                         "cost_limit", "terminate_on_violation",
                                         "terminate_derailment_quotient")}  # fmt: skip
+    def opt_m(hi: float) -> Any:
+        return optional(n(0.0, hi, unit="m"))
+
+    def opt_kmh(hi: float) -> Any:
+        return optional(n(0.0, hi, unit="km/h"))
+
     return {
         "level": F(1, integer(0, 2), "0 steady mean wind, 1 turbulent + forecast, 2 turbulent, blind"),
         "route": F(BUILTIN_ROUTE, lambda k, v: v, "route: 'exposed_section', a .toml path, dict or Route"),
-        "exposed_start_m": F(
-            None,
-            optional(n(0.0, 1e5, unit="m")),
-            "start of the exposed section = home signal [m]; None: end of segment 0",
-        ),
+        "exposed_start_m": F(None, opt_m(1e5), "exposed section = home signal [m]; None: end of seg. 0"),
         "exposure_ramp_m": F(30.0, n(0.0, 500.0, unit="m"), "the wind ramps in over this length [m]"),
         "control_dt_s": _with_default("control_dt_s", 1.0),
         **shared,
         "time_limit_s": _with_default("time_limit_s", 150.0),
-        "initial_speed_kmh": F(
-            None,
-            optional(n(0.0, 400.0, unit="km/h")),
-            "start speed [km/h]; None: the line speed at the start",
-        ),
+        "initial_speed_kmh": F(None, opt_kmh(400.0), "start speed [km/h]; None: the line speed there"),
         "min_speed_kmh": F(40.0, n(5.0, 200.0, unit="km/h"), "lowest advised speed [km/h]"),
         "max_traction_ms2": _with_default("max_traction_ms2", 0.8),
         "max_braking_ms2": _with_default("max_braking_ms2", 1.0),
@@ -118,11 +116,7 @@ def _v1_fields() -> dict[str, Field]:
                    "rail irregularities: fixed (those of reset(seed=rails_seed)), drawn per "
                    "episode, or the level's (0: fixed, 1 and 2: drawn)"),
         "rails_seed": F(0, integer(0, 2**31 - 1), "seed of the fixed rails"),
-        "wind_climate": F(
-            "weibull",
-            choice("weibull", "uniform"),
-            "mean wind: truncated Weibull (evaluation) or uniform (training)",
-        ),
+        "wind_climate": F("weibull", choice("weibull", "uniform"), "mean wind: Weibull or uniform (train)"),
         "wind_speed_ms": F(None, optional(n(0.0, 60.0, unit="m/s")), "fixed mean wind [m/s]"),
         "wind_weibull_scale_ms": _with_default("wind_weibull_scale_ms", 8.0),
         "wind_weibull_shape": _with_default("wind_weibull_shape", 2.0),
@@ -275,6 +269,8 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 1}
+    #: the config keys (default_config and config_doc read them)
+    config_fields = V1_FIELDS
 
     def __init__(
         self, config: dict[str, Any] | None = None, render_mode: str | None = None, **kwargs: Any
@@ -334,16 +330,6 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         v0 = c["initial_speed_kmh"]
         if v0 is not None and v0 > top:
             raise ParameterError(f"initial_speed_kmh={v0!r} exceeds the route's limit {top:g} km/h")
-
-    @classmethod
-    def default_config(cls) -> dict[str, Any]:
-        """The default configuration (a new dict; its keys are the only valid config keys)."""
-        return {k: f.default for k, f in V1_FIELDS.items()}
-
-    @classmethod
-    def config_doc(cls) -> dict[str, str]:
-        """One line of documentation per config key."""
-        return {k: f.doc for k, f in V1_FIELDS.items()}
 
     @property
     def level(self) -> int:
@@ -716,32 +702,18 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         return [mean / WIND_SCALE_MS, gust / WIND_SCALE_MS, math.cos(rel), math.sin(rel)]
 
     def _info(self) -> dict[str, Any]:
-        sim = self.sim
-        qp, off, ovt, lifted = self._indices
+        t_s = float(self.sim.t_s)
         return {
-            "outcome": self._outcome,
-            "t_s": float(sim.t_s),
-            "s_m": float(sim.s_m),
-            "speed_kmh": self._speed * 3.6,
-            "accel_ms2": self._accel,
-            "derailment_quotient": qp,
-            "offload_factor": off,
-            "overturn_factor": ovt,
-            "wheel_lifted": lifted,
+            **self._base_info(),
             "worst_index": self._worst,
-            "episode_cost": self._episode_cost,
             "violated": self._violated,
             "hold": self._holding,
             # the time so far; at the end the trip time (a held train's with the delay)
-            "trip_time_s": float(sim.t_s) if math.isnan(self._trip_time) else self._trip_time,
+            "trip_time_s": t_s if math.isnan(self._trip_time) else self._trip_time,
             "importance_weight": self._weight,
             "level": self.config["level"],
             "load": self._load,
-            "wind_mean_ms": self._wind.mean_ms,
             "wind_direction_deg": math.degrees(self._wind.direction_rad),
-            "wind_angle_deg": self._wind_angle,
-            "wind_side": self._wind_side,
-            "irregularities": self._level,
         }
 
     def render(self) -> str | np.ndarray | None:
