@@ -108,8 +108,7 @@ print(json.dumps(dict(wall=time.perf_counter() - t0, nfev=sol.nfev)))
 def time_scipy_python(T: float, rtol: float) -> dict:
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     code = SCIPY_CHILD.format(bench_dir=os.path.dirname(os.path.abspath(__file__)), T=T, rtol=rtol)
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True)  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -180,8 +179,7 @@ def count_flops() -> dict:
     """
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     code = FLOP_CHILD.format(bench_dir=os.path.dirname(os.path.abspath(__file__)))
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True)  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     counts = json.loads(out.stdout.strip().splitlines()[-1])
     counts["flops_per_rhs"] = sum(counts.values())
     return counts
@@ -255,8 +253,17 @@ def write_cpp_input(sim, path: str) -> None:
     w = sim.wind
     s0, ds, val, slope = sim._irr
     scalars = [SPEED_MS, KAPPA, CANT, sim.s_m, s0, ds, w.t0_s, w.dt_s, np.radians(w.angle_deg), sim.dt_s]
-    blocks = [scalars, sim.packed_params, sim._minv, sim.x, val, slope, w.along_ms, w.vertical_ms,
-              sim._aero_tab]  # fmt: skip
+    blocks = [
+        scalars,
+        sim.packed_params,
+        sim._minv,
+        sim.x,
+        val,
+        slope,
+        w.along_ms,
+        w.vertical_ms,
+        sim._aero_tab,
+    ]
     with open(path, "wb") as f:
         for b in blocks:
             a = np.ascontiguousarray(b, dtype=np.float64).ravel()
@@ -270,7 +277,7 @@ def run_cpp(exe: str, workdir: str, steps: int, repeats: int = 1) -> tuple[list[
     write_cpp_input(build(), inp)
     res = subprocess.run([exe, inp, str(steps), str(repeats), out], capture_output=True, text=True)
     times = [float(v) for v in res.stdout.split()]
-    return times, np.fromfile(out, dtype=np.float64)[: 62]
+    return times, np.fromfile(out, dtype=np.float64)[:62]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -332,27 +339,44 @@ def kernels_side_by_side(repeats: int, steps: int, sizes=(8, 16, 32, 64)) -> dic
     best = min(sizes, key=lambda n: med[f"batch{n}"])
     all_cores = _batch(best * n_cpu, n_cpu)
     par = [_batched_step(all_cores, max(steps // (best * n_cpu), 500), wall=True) for _ in range(repeats)]
-    counts = {f.__name__: batched.packed_instruction_counts(f)
-              for f in (batched.batch_contact, batched.batch_suspension)}  # fmt: skip
-    return dict(med=med, best=best, all_cores=statistics.median(par), threads=n_cpu,
-                identical=identical, counts=counts, cpp=bool(exe))  # fmt: skip
+    counts = {
+        f.__name__: batched.packed_instruction_counts(f)
+        for f in (batched.batch_contact, batched.batch_suspension)
+    }
+    return dict(
+        med=med,
+        best=best,
+        all_cores=statistics.median(par),
+        threads=n_cpu,
+        identical=identical,
+        counts=counts,
+        cpp=bool(exe),
+    )
 
 
 def report_kernels(k: dict, repeats: int) -> dict:
     med = k["med"]
     scalar, best = med["scalar"], med[f"batch{k['best']}"]
-    print(f"kernels side by side (CPU time, medians of {repeats} interleaved repeats, recording "
-          "state, wheels and loads every step):")  # fmt: skip
+    print(
+        f"kernels side by side (CPU time, medians of {repeats} interleaved repeats, recording "
+        "state, wheels and loads every step):"
+    )
     print(f"  scalar numba kernel      : {scalar:6.3f} µs per RK4 step")
     if "cpp" in med:
-        print(f"  C++ -O3 port             : {med['cpp']:6.3f} µs per RK4 step "
-              f"(g++ {' '.join(CPP_FLAGS)}); scalar/C++ = {scalar / med['cpp']:.2f}")  # fmt: skip
+        print(
+            f"  C++ -O3 port             : {med['cpp']:6.3f} µs per RK4 step "
+            f"(g++ {' '.join(CPP_FLAGS)}); scalar/C++ = {scalar / med['cpp']:.2f}"
+        )
     for key, v in med.items():
         if key.startswith("batch"):
-            print(f"  batched, {key[5:]:>3s} vehicles   : {v:6.3f} µs per vehicle-step, "
-                  f"{scalar / v:4.2f}x the scalar kernel")  # fmt: skip
-    print(f"  batched, {k['best'] * k['threads']} vehicles on {k['threads']} threads: "
-          f"{k['all_cores']:6.3f} µs per vehicle-step (wall time)")  # fmt: skip
+            print(
+                f"  batched, {key[5:]:>3s} vehicles   : {v:6.3f} µs per vehicle-step, "
+                f"{scalar / v:4.2f}x the scalar kernel"
+            )
+    print(
+        f"  batched, {k['best'] * k['threads']} vehicles on {k['threads']} threads: "
+        f"{k['all_cores']:6.3f} µs per vehicle-step (wall time)"
+    )
     print(f"  lanes bit-identical to the scalar kernel: {k['identical']}")
     for name, c in k["counts"].items():
         print(f"  {name}: {c['packed']} packed ymm/zmm double ops ({c['zmm']} zmm), {c['scalar']} scalar")
@@ -401,10 +425,14 @@ def main(argv: list[str] | None = None) -> None:
     py_per_sim_s = py["wall"] / args.scipy_span_s
     rk_per_sim_s = step / dt
     print("scipy.integrate.solve_ivp (RK45), plain Python/numpy right-hand side (NUMBA_DISABLE_JIT):")
-    print(f"  matched accuracy over 0.2 s: RK4 rel. error {e_rk4:.2e}; RK45 rtol {rtol:g} gives "
-          f"{e_sp:.2e} with {nfev} evaluations")  # fmt: skip
-    print(f"  wall time per simulated second: scipy {py_per_sim_s:9.2f} s, railwind "
-          f"{rk_per_sim_s:.4f} s -> railwind is {py_per_sim_s / rk_per_sim_s:,.0f}x faster")
+    print(
+        f"  matched accuracy over 0.2 s: RK4 rel. error {e_rk4:.2e}; RK45 rtol {rtol:g} gives "
+        f"{e_sp:.2e} with {nfev} evaluations"
+    )
+    print(
+        f"  wall time per simulated second: scipy {py_per_sim_s:9.2f} s, railwind "
+        f"{rk_per_sim_s:.4f} s -> railwind is {py_per_sim_s / rk_per_sim_s:,.0f}x faster"
+    )
 
     fl = count_flops()
     rate = scalar_flop_rate()
@@ -413,8 +441,10 @@ def main(argv: list[str] | None = None) -> None:
     kinds = ", ".join(f"{k} {v}" for k, v in fl.items() if k != "flops_per_rhs")
     print(f"  per right-hand side: {fl['flops_per_rhs']} ({kinds})")
     print(f"  per RK4 step: {per_step} + {4 * 62 * 2 + 62 * 4} state updates")
-    print(f"  measured scalar flop rate of this core: {rate / 1e9:.2f} Gflop/s -> floor "
-          f"{per_step / rate * 1e6:.2f} µs per step; measured/floor = {step / (per_step / rate):.1f}")
+    print(
+        f"  measured scalar flop rate of this core: {rate / 1e9:.2f} Gflop/s -> floor "
+        f"{per_step / rate * 1e6:.2f} µs per step; measured/floor = {step / (per_step / rate):.1f}"
+    )
     if args.json:
         kernels.update(flops_per_rhs=fl["flops_per_rhs"], load_average_at_start=load0)
         print(json.dumps(kernels))

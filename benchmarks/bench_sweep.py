@@ -49,24 +49,29 @@ def main() -> None:
         resume = time.perf_counter() - t1
         errors = int((res.table["outcome"] == "error").sum())
         compute = sum(per_case)
-        print(f"default sweep: {res.n_cases} cases, eval length {grid.eval_length_m:g} m, "
-              f"{res.engine}")  # fmt: skip
+        print(f"default sweep: {res.n_cases} cases, eval length {grid.eval_length_m:g} m, {res.engine}")
         print(f"  wall time        {wall:7.1f} s   (goal <= 60 s on 2 cores)")
         print(f"  cases per second {res.n_cases / wall:7.2f}")
-        print(f"  compute, summed  {compute:7.1f} s   over {len(per_case)} stored cases "
-              f"(parallel efficiency {compute / (wall * args.workers):.0%})")  # fmt: skip
+        print(
+            f"  compute, summed  {compute:7.1f} s   over {len(per_case)} stored cases "
+            f"(parallel efficiency {compute / (wall * args.workers):.0%})"
+        )
         print(f"  slowest case     {max(per_case):7.2f} s   mean {compute / len(per_case):.2f} s")
-        print(f"  CPU time, summed {cpu:7.1f} s   -> {cpu / args.workers:.1f} s of pure case work per "
-              f"worker (what the wall time approaches on an idle machine)")  # fmt: skip
+        print(
+            f"  CPU time, summed {cpu:7.1f} s   -> {cpu / args.workers:.1f} s of pure case work per "
+            f"worker (what the wall time approaches on an idle machine)"
+        )
         load = os.getloadavg()[0]
         if load > args.workers + 0.5:
-            print(f"  note: load average {load:.1f} on {os.cpu_count()} cores: other processes share "
-                  "the CPU, the wall time is inflated")  # fmt: skip
-        print(f"  resume, all done {resume:7.1f} s   ({again.n_skipped} skipped, "
-              f"{again.n_computed} computed)")  # fmt: skip
+            print(
+                f"  note: load average {load:.1f} on {os.cpu_count()} cores: other processes share "
+                "the CPU, the wall time is inflated"
+            )
+        print(
+            f"  resume, all done {resume:7.1f} s   ({again.n_skipped} skipped, {again.n_computed} computed)"
+        )
         if errors:
-            print(f"  note: {errors} case(s) could not be simulated (outcome 'error'; recomputed "
-                  "every run)")  # fmt: skip
+            print(f"  note: {errors} case(s) could not be simulated (outcome 'error'; recomputed every run)")
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -63,8 +63,9 @@ def main(argv: list[str] | None = None) -> int:
             sim_t, rec_t = [], []
             for i in range(args.repeats):
                 t0 = time.perf_counter()
-                kw = dict(wind_angle_deg=90.0, wind_speed_ms=17.2, duration_s=args.duration_s,
-                          eval_length_m=10.0)  # fmt: skip
+                kw = dict(
+                    wind_angle_deg=90.0, wind_speed_ms=17.2, duration_s=args.duration_s, eval_length_m=10.0
+                )
                 kw.update(case["kw"])
                 r = railwind.simulate(case["speed"], **kw)
                 sim_t.append(time.perf_counter() - t0)
@@ -93,10 +94,14 @@ def main(argv: list[str] | None = None) -> int:
         if label == "import_rerun_s":
             continue
         print(label)
-        print(f"  simulated {o['simulated_s']:.2f} s ({o['outcome']}), {o['samples']} samples, "
-              f"~{o['rows_per_entity']} rows per entity")  # fmt: skip
-        print(f"  simulate {o['simulate_s']:.3f} s, record {o['record_s']:.3f} s, "
-              f"overhead {100 * o['overhead']:.1f} % of the simulation time")  # fmt: skip
+        print(
+            f"  simulated {o['simulated_s']:.2f} s ({o['outcome']}), {o['samples']} samples, "
+            f"~{o['rows_per_entity']} rows per entity"
+        )
+        print(
+            f"  simulate {o['simulate_s']:.3f} s, record {o['record_s']:.3f} s, "
+            f"overhead {100 * o['overhead']:.1f} % of the simulation time"
+        )
         print(f"  file {o['file_MB']:.2f} MB")
     return 0
 

@@ -32,8 +32,7 @@ def cmd_cwc(a: argparse.Namespace) -> None:
     from railwind.envs.rules import v1_cwc_table
 
     t = time.perf_counter()
-    df = v1_cwc_table(directions_deg=a.directions, loads=a.loads, seed=a.seed, u_max_ms=a.u_max,
-                      tol_ms=a.tol)  # fmt: skip
+    df = v1_cwc_table(directions_deg=a.directions, loads=a.loads, seed=a.seed, u_max_ms=a.u_max, tol_ms=a.tol)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out, index=False)
@@ -55,8 +54,14 @@ def cmd_oracle(a: argparse.Namespace) -> None:
     kw = {"terminate_on_violation": True} if a.search == "fastest" else {}
     t = time.perf_counter()
     for i in range(0, len(todo), a.block):
-        df = hindsight_oracle("railwind/SpeedAdvisory-v1", todo[i : i + a.block], search=a.search,
-                              n_workers=a.workers, level=a.level, **kw)  # fmt: skip
+        df = hindsight_oracle(
+            "railwind/SpeedAdvisory-v1",
+            todo[i : i + a.block],
+            search=a.search,
+            n_workers=a.workers,
+            level=a.level,
+            **kw,
+        )
         df.to_csv(out, mode="a", header=not out.exists(), index=False)
         print(f"{len(done) + i + len(df)} seeds, {time.perf_counter() - t:.0f} s", flush=True)
     df = pd.read_csv(out)
@@ -79,8 +84,11 @@ def _first_obs(level: int, seeds: list[int]) -> dict[int, tuple[float, float, st
     for s in seeds:
         obs, _ = env.reset(seed=s)
         d = float(np.degrees(np.arctan2(obs[names.index("wind_dir_sin")], obs[names.index("wind_dir_cos")])))
-        out[s] = (float(obs[names.index("wind_mean")]) * 30.0, d,
-                  "loaded" if obs[names.index("loaded")] > 0.5 else "empty")  # fmt: skip
+        out[s] = (
+            float(obs[names.index("wind_mean")]) * 30.0,
+            d,
+            "loaded" if obs[names.index("loaded")] > 0.5 else "empty",
+        )
     return out
 
 
@@ -155,9 +163,17 @@ def cmd_gap(a: argparse.Namespace) -> None:
                 )
             lower, exact = sum(bool(verdict(s, v)) for s, v in runs), True
         times = [trip_time(v) for v in posted.values()]
-        rows.append({"margin": m, "violations": int(lower), "exact": exact,
-                     "violation_rate": lower / len(seeds), "mean_trip_time_s": float(np.mean(times)),
-                     "holds": len(seeds) - len(runs), "replays_needed": len(unknown)})  # fmt: skip
+        rows.append(
+            {
+                "margin": m,
+                "violations": int(lower),
+                "exact": exact,
+                "violation_rate": lower / len(seeds),
+                "mean_trip_time_s": float(np.mean(times)),
+                "holds": len(seeds) - len(runs),
+                "replays_needed": len(unknown),
+            }
+        )
         print(rows[-1], flush=True)
         if exact and lower / len(seeds) <= a.max_rate and not a.all:
             break  # trip times grow with the margin: the first qualifying margin is the fastest rule

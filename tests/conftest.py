@@ -28,8 +28,16 @@ def make_sim(dt_s: float = 5e-4, profile=None, **switch_overrides) -> Simulator:
     return Simulator(preset(), sw, dt_s, profile if profile is not None else flat_profile())
 
 
-def wheel_loads(sim: Simulator, x: np.ndarray, speed_ms: float, kappa: float, cant: float,
-                *, calm: bool = True, smooth: bool = True):
+def wheel_loads(
+    sim: Simulator,
+    x: np.ndarray,
+    speed_ms: float,
+    kappa: float,
+    cant: float,
+    *,
+    calm: bool = True,
+    smooth: bool = True,
+):
     """(dx, wheel forces) at state x."""
     dx = sim.derivative(sim.t_s, x, speed_ms, kappa, cant, calm=calm, smooth=smooth)
     return dx, sim.wheel_forces()

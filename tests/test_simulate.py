@@ -21,8 +21,9 @@ SHORT = dict(duration_s=1.5, eval_length_m=50.0)
 def test_straight_perfect_track_stays_centred(creep):
     # symmetry law: tangent, level, perfect track, no wind: the vehicle stays centred (every
     # lateral/roll/yaw DOF zero to round-off) and left/right wheel loads stay equal
-    r = railwind.simulate(150.0, radius_m=math.inf, cant_rad=0.0, wind_speed_ms=0.0,
-                          irregularities="none", creep=creep, **SHORT)  # fmt: skip
+    r = railwind.simulate(
+        150.0, radius_m=math.inf, cant_rad=0.0, wind_speed_ms=0.0, irregularities="none", creep=creep, **SHORT
+    )
     lateral = [i for i, n in enumerate(dofs.DOF_NAMES) if n.split(".")[1] in ("y", "phi", "psi")]
     assert np.abs(r.x[:, lateral]).max() < 1e-12
     np.testing.assert_allclose(r.P_N[:, 0::2], r.P_N[:, 1::2], rtol=1e-12)
@@ -32,8 +33,15 @@ def test_straight_perfect_track_stays_centred(creep):
 
 def _indices(seed):
     # 4 s: the wind ramps in after the irregularities, from t = 1.66 s at 120 km/h
-    return railwind.simulate(120.0, wind_speed_ms=10.0, wind_angle_deg=60.0, irregularities="low",
-                             seed=seed, duration_s=4.0, eval_length_m=50.0)  # fmt: skip
+    return railwind.simulate(
+        120.0,
+        wind_speed_ms=10.0,
+        wind_angle_deg=60.0,
+        irregularities="low",
+        seed=seed,
+        duration_s=4.0,
+        eval_length_m=50.0,
+    )
 
 
 def test_same_seed_bit_identical_and_different_seeds_differ():
@@ -60,8 +68,16 @@ def test_same_seed_bit_identical_across_processes():
 def test_summary_fields_and_json():
     r = _indices(1)
     s = r.summary
-    for key in ("max_derailment_quotient", "max_offload_factor", "max_overturn_factor", "outcome",
-                "safe", "window_s", "dt_s", "steps"):  # fmt: skip
+    for key in (
+        "max_derailment_quotient",
+        "max_offload_factor",
+        "max_overturn_factor",
+        "outcome",
+        "safe",
+        "window_s",
+        "dt_s",
+        "steps",
+    ):
         assert key in s
     json.dumps(s)
     assert s["steps"] == round(4.0 / 5e-4)
@@ -73,8 +89,14 @@ def test_summary_fields_and_json():
 def test_strong_gusty_cross_wind_overturns():
     # spec §10.12: gusty 90-degree wind at U = 17.2 m/s lifts all windward wheels and the 8 t car
     # rolls over; the simulator reports it as an outcome, with the time, not as numbers
-    r = railwind.simulate(120.0, wind_speed_ms=25.0, wind_angle_deg=90.0, irregularities="low",
-                          duration_s=6.0, eval_length_m=50.0)  # fmt: skip
+    r = railwind.simulate(
+        120.0,
+        wind_speed_ms=25.0,
+        wind_angle_deg=90.0,
+        irregularities="low",
+        duration_s=6.0,
+        eval_length_m=50.0,
+    )
     assert r.outcome in ("overturned", "derailed")
     assert r.summary["outcome_time_s"] is not None
     assert not r.safe
@@ -139,8 +161,9 @@ def test_bad_stiffness_and_unknown_switch_field():
 
 def test_paper_switch_set_runs():
     # spec §14.9: the paper set (linear_stiff contact at dt = 1e-4 s, zero initial state, ...)
-    r = railwind.simulate(120.0, switches="paper", wind_speed_ms=0.0, irregularities="none",
-                          duration_s=0.5, eval_length_m=10.0)  # fmt: skip
+    r = railwind.simulate(
+        120.0, switches="paper", wind_speed_ms=0.0, irregularities="none", duration_s=0.5, eval_length_m=10.0
+    )
     assert r.summary["dt_s"] == 1e-4 and r.config["contact"] == "linear_stiff"
     assert r.outcome in ("completed", "wheel_lift")
 
@@ -149,8 +172,9 @@ def test_paper_switch_set_runs():
 def test_equilibrium_with_bump_stop_in_contact(speed_kmh):
     # At these speeds on the paper's curve the car sits ~57-62 mm inwards, in contact with the
     # 40 mm bump stop; Newton straddled the kink until the solver used continuation.
-    r = railwind.simulate(speed_kmh, wind_speed_ms=0.0, irregularities="none", duration_s=0.2,
-                          eval_length_m=10.0)  # fmt: skip
+    r = railwind.simulate(
+        speed_kmh, wind_speed_ms=0.0, irregularities="none", duration_s=0.2, eval_length_m=10.0
+    )
     assert r.dof("c.y")[0] < -0.040
     assert r.outcome == "completed"
 

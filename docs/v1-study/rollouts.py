@@ -37,12 +37,16 @@ def constant_100(obs, env):
 
 print("| level | policy | seed | load | U [m/s] | outcome | trip time [s] | worst index | episode cost |")
 print("|---|---|---|---|---|---|---|---|---|")
-for level, env, name, policy in ((0, env0, "CWC rule, margin 0.1", rule),
-                                 (1, env1, "forecast: 70 km/h above 15 m/s", forecast_policy),
-                                 (2, env2, "constant 100 km/h", constant_100)):  # fmt: skip
+for level, env, name, policy in (
+    (0, env0, "CWC rule, margin 0.1", rule),
+    (1, env1, "forecast: 70 km/h above 15 m/s", forecast_policy),
+    (2, env2, "constant 100 km/h", constant_100),
+):
     for seed in (100014, 100015):
         rule.reset()
         info = run(env, policy, seed)
-        print(f"| {level} | {name} | {seed} | {info['load']} | {info['wind_mean_ms']:.1f} | "
-              f"{info['outcome']} | {info['trip_time_s']:.0f} | {info['worst_index']:.2f} | "
-              f"{info['episode_cost']:.0f} |")  # fmt: skip
+        print(
+            f"| {level} | {name} | {seed} | {info['load']} | {info['wind_mean_ms']:.1f} | "
+            f"{info['outcome']} | {info['trip_time_s']:.0f} | {info['worst_index']:.2f} | "
+            f"{info['episode_cost']:.0f} |"
+        )

@@ -31,18 +31,19 @@ def fail(message: str) -> None:
 @add_run_options()
 def simulate(
     run_options: dict,
-    out: Annotated[
-        Path | None, typer.Option(help="Write time histories (.parquet or .csv).")
-    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Write time histories (.parquet or .csv).")] = None,
     plot: Annotated[Path | None, typer.Option(help="Write a PNG of the indices.")] = None,
     plot_wheels: Annotated[
         bool, typer.Option(help="Draw every wheel in the plot, not only the envelope.")
     ] = False,
     rrd: Annotated[Path | None, typer.Option(help="Write a rerun recording (.rrd).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
-    gust: Annotated[list[str] | None, typer.Option(
-        help="A Chinese-hat gust on the seed's turbulence (as railwind stress prints it); repeatable.",
-    )] = None,
+    gust: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="A Chinese-hat gust on the seed's turbulence (as railwind stress prints it); repeatable.",
+        ),
+    ] = None,
     turbulence_index: Annotated[int, typer.Option(help="With --gust: alternative turbulence k.")] = 0,
 ) -> None:
     """Simulate one constant-speed run and print its derailment indices."""
@@ -56,8 +57,12 @@ def simulate(
 
             o = build(None, run_options)
             extra["wind_series"] = gust_wind_series(
-                gusts_from_specs(gust), wind_speed_ms=o.wind_speed_ms, wind_angle_deg=o.wind_angle_deg,
-                speed_kmh=o.speed_kmh, seed=o.seed, turbulence=o.turbulence,
+                gusts_from_specs(gust),
+                wind_speed_ms=o.wind_speed_ms,
+                wind_angle_deg=o.wind_angle_deg,
+                speed_kmh=o.speed_kmh,
+                seed=o.seed,
+                turbulence=o.turbulence,
                 turbulence_index=turbulence_index,
             )
         result = run(**run_options, on_divergence="report", **extra)

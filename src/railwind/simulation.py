@@ -222,9 +222,7 @@ def simulate(
     check_choice("on_divergence", on_divergence, ("raise", "report"))
     if not isinstance(record_every, (int, np.integer)) or record_every < 1:
         raise ParameterError(f"record_every={record_every!r} must be an integer >= 1")
-    window_delay_s = check_range(
-        "window_delay_s", window_delay_s, 0.0, 3600.0, low_inclusive=True, unit="s"
-    )
+    window_delay_s = check_range("window_delay_s", window_delay_s, 0.0, 3600.0, low_inclusive=True, unit="s")
     params = params if params is not None else preset(opts.preset)
     sw = _switches(opts)
     dt = sw.default_dt_s if opts.dt_s is None else opts.dt_s
@@ -280,14 +278,21 @@ def _start(
     l_front = params.geometry.l_c_m + params.geometry.l_w_m
     # The track is as long as for a 1.5 s ramp at the reference speed whatever the ramp, so a
     # seed gives the same rails at every speed and ramp unless the run itself is longer.
-    track_len = max(
-        RAMP_START_M + RAMP_LENGTH_M + l_front + WIND_RAMP_S * _V_REF_MAX_MS + opts.eval_length_m,
-        speed_ms * duration + l_front,
-    ) + TRACK_MARGIN_M
+    track_len = (
+        max(
+            RAMP_START_M + RAMP_LENGTH_M + l_front + WIND_RAMP_S * _V_REF_MAX_MS + opts.eval_length_m,
+            speed_ms * duration + l_front,
+        )
+        + TRACK_MARGIN_M
+    )
     profile = generate_irregularities(
-        opts.irregularities, rng_irr, track_len, ramp_start_m=RAMP_START_M,
-        ramp_length_m=RAMP_LENGTH_M, channels=sw.irregularity_channels,
-    )  # fmt: skip
+        opts.irregularities,
+        rng_irr,
+        track_len,
+        ramp_start_m=RAMP_START_M,
+        ramp_length_m=RAMP_LENGTH_M,
+        channels=sw.irregularity_channels,
+    )
     sim = Simulator(params, sw, dt, profile, load_aero_table(opts.aero_table))
     if sw.initial_state == "equilibrium":
         sim.x = sim.equilibrium(speed_ms, kappa, opts.cant_rad)
@@ -407,20 +412,32 @@ def _make_result(
     if outcome == "completed" and lifted:
         outcome = "wheel_lift"
     summary["outcome"] = outcome
-    summary["outcome_time_s"] = (
-        None if math.isnan(chunk.status_time_s) else float(chunk.status_time_s)
-    )
+    summary["outcome_time_s"] = None if math.isnan(chunk.status_time_s) else float(chunk.status_time_s)
     summary["first_wheel_lift_s"] = float(sim.events[EV_FIRST_LIFT_T]) if lifted else None
     summary["safe"] = bool(summary.get("safe")) and outcome == "completed"
     summary["dt_s"] = float(sim.dt_s)
-    summary["steps"] = int(n_steps if outcome in ("completed", "wheel_lift") else
-                           round((t[-1] - t[0]) / sim.dt_s) if t.size else 0)  # fmt: skip
+    summary["steps"] = int(
+        n_steps
+        if outcome in ("completed", "wheel_lift")
+        else round((t[-1] - t[0]) / sim.dt_s)
+        if t.size
+        else 0
+    )
     summary.update({k: v for k, v in config.items() if k not in summary})
     return SimulationResult(
-        t_s=t, x=chunk.x, P_N=P, Q_N=Q, flange_N=chunk.wheel[:, W_FLANGE, :],
-        normal_N=chunk.wheel[:, W_N, :], aero=chunk.aero, summary=summary, config=config,
-        params=sim.params, switches=sim.switches, irregularities=sim.irregularities,
-    )  # fmt: skip
+        t_s=t,
+        x=chunk.x,
+        P_N=P,
+        Q_N=Q,
+        flange_N=chunk.wheel[:, W_FLANGE, :],
+        normal_N=chunk.wheel[:, W_N, :],
+        aero=chunk.aero,
+        summary=summary,
+        config=config,
+        params=sim.params,
+        switches=sim.switches,
+        irregularities=sim.irregularities,
+    )
 
 
 __all__ = ["SimulationResult", "simulate", "SimulationDiverged"]

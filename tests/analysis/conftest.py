@@ -12,8 +12,13 @@ import pytest
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 
 #: A small grid of real runs: 12 cases of ~0.1-0.3 s each (long enough to be killed midway).
-SMALL = dict(speeds_kmh=(60.0, 120.0, 160.0, 200.0, 240.0, 280.0), angles_deg=(0.0, 60.0),
-             irregularities=("low",), creep=("nonlinear",), eval_length_m=300.0)  # fmt: skip
+SMALL = dict(
+    speeds_kmh=(60.0, 120.0, 160.0, 200.0, 240.0, 280.0),
+    angles_deg=(0.0, 60.0),
+    irregularities=("low",),
+    creep=("nonlinear",),
+    eval_length_m=300.0,
+)
 
 
 def cli(*args: str, **kw) -> subprocess.Popen:
@@ -22,9 +27,13 @@ def cli(*args: str, **kw) -> subprocess.Popen:
     env["PYTHONPATH"] = SRC + os.pathsep + env.get("PYTHONPATH", "")
     return subprocess.Popen(
         [sys.executable, "-c", "from railwind.cli import app; app()", *args],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True, **kw,
-    )  # fmt: skip
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        **kw,
+    )
 
 
 def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:

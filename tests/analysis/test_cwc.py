@@ -19,20 +19,31 @@ QUICK = dict(angles_deg=(90.0,), eval_length_m=150.0, tol_ms=0.5)
 def _en14067(result, speed_kmh):
     s = result.summary
     return criteria.evaluate_limits(
-        "en14067", result.t_s, result.P_N, result.Q_N, result.static_wheel_load_N,
-        speed_ms=speed_kmh / 3.6, window_start_s=s["window_s"][0], dt_s=s["dt_s"],
-    )  # fmt: skip
+        "en14067",
+        result.t_s,
+        result.P_N,
+        result.Q_N,
+        result.static_wheel_load_N,
+        speed_ms=speed_kmh / 3.6,
+        window_start_s=s["window_s"][0],
+        dt_s=s["dt_s"],
+    )
 
 
 def test_wind_series_mirror_reproduces_simulate(compiled):
     # the wind-series path of simulate() used by the steady and gust scenarios: a constant series
     # is the steady wind without turbulence, bit for bit
-    kw = dict(wind_angle_deg=60.0, irregularities="low", creep="nonlinear", seed=3, wind_to=-1,
-              eval_length_m=40.0)  # fmt: skip
+    kw = dict(
+        wind_angle_deg=60.0, irregularities="low", creep="nonlinear", seed=3, wind_to=-1, eval_length_m=40.0
+    )
     ref = railwind.simulate(150.0, wind_speed_ms=14.0, turbulence=False, **kw)
-    got = simulate_wind_series(150.0, lambda t, tr, tw: np.full(t.shape, 14.0),
-                               duration=lambda tr, tw: ref.summary["duration_s"],
-                               wind_speed_ms=14.0, **kw)  # fmt: skip
+    got = simulate_wind_series(
+        150.0,
+        lambda t, tr, tw: np.full(t.shape, 14.0),
+        duration=lambda tr, tw: ref.summary["duration_s"],
+        wind_speed_ms=14.0,
+        **kw,
+    )
     assert np.array_equal(got.x, ref.x) and np.array_equal(got.P_N, ref.P_N)
     assert got.summary.pop("wind_series") and not ref.summary.pop("wind_series")
     assert got.summary == ref.summary
@@ -72,11 +83,17 @@ def test_points_below_and_above_the_curve_simulated_directly(curves):
     assert lo < row["u_crit_ms"] < hi and hi - lo <= 0.5
     for U, safe in ((lo, True), (hi, False)):
         r = simulate_wind_series(
-            200.0, lambda t, tr, tw, U=U: U * cosine_ramp(t, tr, SLOW_RAMP_S),
-            duration=lambda tr, tw: tw + 150.0 / (200.0 / 3.6), window_delay_s=SLOW_RAMP_S - WIND_RAMP_S,
-            wind_speed_ms=U, wind_angle_deg=90.0, irregularities="none", creep="nonlinear",
-            wind_to=1, eval_length_m=150.0,
-        )  # fmt: skip
+            200.0,
+            lambda t, tr, tw, U=U: U * cosine_ramp(t, tr, SLOW_RAMP_S),
+            duration=lambda tr, tw: tw + 150.0 / (200.0 / 3.6),
+            window_delay_s=SLOW_RAMP_S - WIND_RAMP_S,
+            wind_speed_ms=U,
+            wind_angle_deg=90.0,
+            irregularities="none",
+            creep="nonlinear",
+            wind_to=1,
+            eval_length_m=150.0,
+        )
         ev = _en14067(r, 200.0)
         assert ev["passed"] is safe, (U, ev["criteria"])
 
@@ -96,9 +113,17 @@ def test_step_scenario_matches_plain_simulate(tmp_path):
     res = run_cwc(cfg, tmp_path, workers=1, progress=False, plots=False)
     row = res.by_direction.iloc[0]
     for U, safe in ((row["u_safe_ms"], True), (row["u_unsafe_ms"], False)):
-        r = railwind.simulate(160.0, wind_speed_ms=float(U), wind_angle_deg=90.0, turbulence=False,
-                              irregularities="none", creep="nonlinear", wind_to=1,
-                              eval_length_m=150.0, on_divergence="report")  # fmt: skip
+        r = railwind.simulate(
+            160.0,
+            wind_speed_ms=float(U),
+            wind_angle_deg=90.0,
+            turbulence=False,
+            irregularities="none",
+            creep="nonlinear",
+            wind_to=1,
+            eval_length_m=150.0,
+            on_divergence="report",
+        )
         passed = _en14067(r, 160.0)["passed"] and r.outcome not in ("overturned", "derailed")
         assert passed is safe
     # resumable: a second call computes nothing and gives the same curve

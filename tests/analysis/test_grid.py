@@ -27,8 +27,13 @@ def test_default_grid_is_the_papers():
 
 
 def test_calm_cases_are_deduplicated_and_order_is_stable():
-    g = SweepGrid(speeds_kmh=(100,), angles_deg=(0, 90), wind_speed_ms=(10, 20),
-                  irregularities=("none",), creep=("linear",))  # fmt: skip
+    g = SweepGrid(
+        speeds_kmh=(100,),
+        angles_deg=(0, 90),
+        wind_speed_ms=(10, 20),
+        irregularities=("none",),
+        creep=("linear",),
+    )
     cases = g.cases()
     assert [(c.wind_angle_deg, c.wind_speed_ms) for c in cases] == [(0, 0), (90, 10), (90, 20)]
     assert [c.key() for c in cases] == [c.key() for c in g.cases()]
@@ -47,25 +52,35 @@ def test_parse_lists():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        (dict(speeds_kmh=(60, -60)),
-         r"speeds_kmh\[1\]=-60(\.0)? is outside the allowed range \[3.6, 1000\] km/h"),
+        (
+            dict(speeds_kmh=(60, -60)),
+            r"speeds_kmh\[1\]=-60(\.0)? is outside the allowed range \[3.6, 1000\] km/h",
+        ),
         (dict(angles_deg=(0, 200)), r"angles_deg\[1\]=200(\.0)? is outside the allowed range \[0, 180\] deg"),
         (dict(angles_deg=(-1,)), r"angles_deg\[0\]=-1(\.0)? is outside the allowed range \[0, 180\] deg"),
-        (dict(limit_set="en1234"), r"limit_set='en1234' is not allowed; choose one of 'paper', 'en14363', "
-                                   r"'en14067', 'jnr'"),
-        (dict(irregularities=("medium",)), r"irregularities\[0\]='medium' is not allowed; choose one of "
-                                           r"'none', 'low', 'high'"),
+        (
+            dict(limit_set="en1234"),
+            r"limit_set='en1234' is not allowed; choose one of 'paper', 'en14363', "
+            r"'en14067', 'jnr'",
+        ),
+        (
+            dict(irregularities=("medium",)),
+            r"irregularities\[0\]='medium' is not allowed; choose one of "
+            r"'none', 'low', 'high'",
+        ),
         (dict(creep=("kalker",)), r"creep\[0\]='kalker' is not allowed"),
         (dict(seeds=(-1,)), r"seeds\[0\]=-1 must be a non-negative integer"),
         (dict(wind_to=(2,)), r"wind_to\[0\]=2 is not allowed; choose one of 1, -1"),
-        (dict(wind_speed_ms=(70,)),
-         r"wind_speed_ms\[0\]=70(\.0)? is outside the allowed range \[0, 60\] m/s"),
+        (
+            dict(wind_speed_ms=(70,)),
+            r"wind_speed_ms\[0\]=70(\.0)? is outside the allowed range \[0, 60\] m/s",
+        ),
         (dict(speeds_kmh=()), r"speeds_kmh must not be empty"),
         (dict(radius_m=50.0), r"radius_m=50.0 is outside the allowed range \[100, inf\] m"),
         (dict(preset="heavy"), r"preset='heavy' is not allowed; choose one of 'appendix2', 'loaded'"),
         (dict(aero_table="nope"), r"aero_table: .*'sin2', 'bluff_box', 'low_yaw'"),
     ],
-)  # fmt: skip
+)
 def test_bad_grid_values_name_field_and_allowed_values(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         SweepGrid(**kwargs)
@@ -73,15 +88,20 @@ def test_bad_grid_values_name_field_and_allowed_values(kwargs, match):
 
 def test_toml_grid_and_unknown_key(tmp_path):
     good = tmp_path / "grid.toml"
-    good.write_text('speeds_kmh = [60, 100]\nangles_deg = [0, 90]\nwind_speed_ms = 20.0\n'
-                    'irregularities = ["none"]\ncreep = ["linear"]\nradius_m = inf\ncant_rad = 0.0\n')
+    good.write_text(
+        "speeds_kmh = [60, 100]\nangles_deg = [0, 90]\nwind_speed_ms = 20.0\n"
+        'irregularities = ["none"]\ncreep = ["linear"]\nradius_m = inf\ncant_rad = 0.0\n'
+    )
     g = load_grid(good, eval_length_m=50.0)
     assert g.speeds_kmh == (60.0, 100.0) and g.wind_speed_ms == (20.0,) and math.isinf(g.radius_m)
     assert g.eval_length_m == 50.0 and len(g.cases()) == 4
     bad = tmp_path / "bad.toml"
     bad.write_text("speeds_kmh = [60]\nspeed_kmh = 3\n")
-    with pytest.raises(ParameterError, match=r"unknown key 'speed_kmh' in .*bad.toml; allowed keys: "
-                                             r"aero_table, angles_deg, .*speeds_kmh, .*wind_to"):
+    with pytest.raises(
+        ParameterError,
+        match=r"unknown key 'speed_kmh' in .*bad.toml; allowed keys: "
+        r"aero_table, angles_deg, .*speeds_kmh, .*wind_to",
+    ):
         load_grid(bad)
     nested = tmp_path / "nested.toml"
     nested.write_text("[grid]\nspeeds_kmh = [60]\n")
@@ -109,7 +129,7 @@ def test_other_configs_validate_too():
         (("--angles-deg", "0,181"), "angles_deg[1]=181.0 is outside the allowed range [0, 180] deg"),
         (("--limit-set", "foo"), "limit_set='foo' is not allowed; choose one of 'paper', 'en14363'"),
     ],
-)  # fmt: skip
+)
 def test_cli_rejects_bad_grid_before_any_work(tmp_path, args, match):
     out = tmp_path / "out"
     r = run_cli("sweep", *args, "--out", str(out))

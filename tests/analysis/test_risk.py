@@ -36,16 +36,24 @@ def engine():
 def test_always_safe_and_always_unsafe(tmp_path, engine, compiled):
     n = 12
     # calm air, perfect track, slow: nothing can exceed
-    safe = run_risk(RiskConfig(speed_kmh=60.0, wind_speed_ms=0.0, irregularities="none",
-                               eval_length_m=40.0, n_samples=n), tmp_path / "safe", engine=engine,
-                    progress=False)  # fmt: skip
+    safe = run_risk(
+        RiskConfig(speed_kmh=60.0, wind_speed_ms=0.0, irregularities="none", eval_length_m=40.0, n_samples=n),
+        tmp_path / "safe",
+        engine=engine,
+        progress=False,
+    )
     for q in ("unsafe", "paper", "en14067", "jnr"):
         assert safe.p(q) == 0.0
         assert safe.interval(q) == (0.0, pytest.approx(Z95**2 / (n + Z95**2)))
     # 35 m/s cross-wind overturns (or derails) the empty wagon in every sample, both directions
-    bad = run_risk(RiskConfig(speed_kmh=120.0, wind_speed_ms=35.0, irregularities="low",
-                              eval_length_m=40.0, n_samples=n), tmp_path / "bad", engine=engine,
-                   progress=False)  # fmt: skip
+    bad = run_risk(
+        RiskConfig(
+            speed_kmh=120.0, wind_speed_ms=35.0, irregularities="low", eval_length_m=40.0, n_samples=n
+        ),
+        tmp_path / "bad",
+        engine=engine,
+        progress=False,
+    )
     assert set(bad.samples["outcome"]) <= {"overturned", "derailed"}
     for q in ("unsafe", "paper", "en14363", "en14067"):
         assert bad.p(q) == 1.0 and bad.p(q, 1) == 1.0 and bad.p(q, -1) == 1.0
@@ -58,21 +66,42 @@ def test_always_safe_and_always_unsafe(tmp_path, engine, compiled):
 @pytest.mark.slow
 def test_interval_covers_a_larger_runs_estimate(tmp_path, engine, compiled):
     # an operating point with an intermediate probability (about 0.3-0.6 of offload > 0.8)
-    point = dict(speed_kmh=200.0, wind_speed_ms=11.0, wind_angle_deg=90.0, irregularities="low",
-                 eval_length_m=100.0, wind_to=(1,))  # fmt: skip
+    point = dict(
+        speed_kmh=200.0,
+        wind_speed_ms=11.0,
+        wind_angle_deg=90.0,
+        irregularities="low",
+        eval_length_m=100.0,
+        wind_to=(1,),
+    )
     # Independent seed streams (base seeds 1 and 2). With fixed seeds the check is deterministic;
     # it is the 95 % statement itself: a 30-sample interval must contain the estimate of a run
     # eight times larger (standard error about 0.03 there).
-    small = run_risk(RiskConfig(n_samples=30, base_seed=1, **point), tmp_path / "small",
-                     engine=engine, progress=False, plots=False)  # fmt: skip
-    large = run_risk(RiskConfig(n_samples=240, base_seed=2, **point), tmp_path / "large",
-                     engine=engine, progress=False, plots=False)  # fmt: skip
+    small = run_risk(
+        RiskConfig(n_samples=30, base_seed=1, **point),
+        tmp_path / "small",
+        engine=engine,
+        progress=False,
+        plots=False,
+    )
+    large = run_risk(
+        RiskConfig(n_samples=240, base_seed=2, **point),
+        tmp_path / "large",
+        engine=engine,
+        progress=False,
+        plots=False,
+    )
     p_large = large.p("paper")
     assert 0.1 < p_large < 0.9  # not a trivial case
     lo, hi = small.interval("paper")
     assert lo <= p_large <= hi, (lo, small.p("paper"), hi, p_large)
     assert not math.isclose(lo, hi)
     # a larger run with the same base seed reuses the smaller run's samples (prefix of spawn)
-    again = run_risk(RiskConfig(n_samples=36, base_seed=1, **point), tmp_path / "small",
-                     engine=engine, progress=False, plots=False)  # fmt: skip
+    again = run_risk(
+        RiskConfig(n_samples=36, base_seed=1, **point),
+        tmp_path / "small",
+        engine=engine,
+        progress=False,
+        plots=False,
+    )
     assert again.n_computed == 6

@@ -109,8 +109,13 @@ def test_a_registered_set_reaches_the_sweep_workers(tmp_path, compiled):
 
     from ._user_limit_set import USER
 
-    grid = SweepGrid(speeds_kmh=(200.0,), angles_deg=(0.0, 90.0), irregularities=("low",),
-                     creep=("nonlinear",), eval_length_m=60.0)  # fmt: skip
+    grid = SweepGrid(
+        speeds_kmh=(200.0,),
+        angles_deg=(0.0, 90.0),
+        irregularities=("low",),
+        creep=("nonlinear",),
+        eval_length_m=60.0,
+    )
     plain = run_sweep(grid, tmp_path, workers=1, progress=False, plots=False)
     criteria.register_limit_set(USER)
     try:

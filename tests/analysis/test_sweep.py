@@ -17,8 +17,13 @@ from railwind.analysis.case import GRID_COLUMNS, HEADLINE_COLUMNS
 
 from .conftest import SMALL, cli
 
-TINY = dict(speeds_kmh=(120.0, 200.0), angles_deg=(0.0, 90.0), irregularities=("low",),
-            creep=("nonlinear",), eval_length_m=60.0)  # fmt: skip
+TINY = dict(
+    speeds_kmh=(120.0, 200.0),
+    angles_deg=(0.0, 90.0),
+    irregularities=("low",),
+    creep=("nonlinear",),
+    eval_length_m=60.0,
+)
 
 
 def test_row_has_grid_summary_wheel_time_and_margins(compiled):
@@ -39,9 +44,16 @@ def test_row_has_grid_summary_wheel_time_and_margins(compiled):
 
     res = simulate_case(case)
     for name in criteria.LIMIT_SETS:
-        ev = criteria.evaluate_limits(name, res.t_s, res.P_N, res.Q_N, res.static_wheel_load_N,
-                                      speed_ms=200.0 / 3.6, window_start_s=res.summary["window_s"][0],
-                                      dt_s=res.summary["dt_s"])  # fmt: skip
+        ev = criteria.evaluate_limits(
+            name,
+            res.t_s,
+            res.P_N,
+            res.Q_N,
+            res.static_wheel_load_N,
+            speed_ms=200.0 / 3.6,
+            window_start_s=res.summary["window_s"][0],
+            dt_s=res.summary["dt_s"],
+        )
         assert row[f"{name}_passed"] == ev["passed"] and row[f"{name}_critical"] == ev["critical"]
         assert row[f"{name}_min_relative_margin"] == ev["min_relative_margin"]
         for c, v in ev["criteria"].items():
@@ -65,9 +77,24 @@ def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path, compiled):
     assert ref.n_computed == n and (ref.table["outcome"] != "error").all()
 
     out = tmp_path / "killed"
-    args = ["sweep", "--speeds-kmh", ",".join(f"{v:g}" for v in SMALL["speeds_kmh"]),
-            "--angles-deg", "0,60", "--irregularities", "low", "--creep", "nonlinear",
-            "--eval-length-m", "300", "--workers", "2", "--no-plots", "--out", str(out)]  # fmt: skip
+    args = [
+        "sweep",
+        "--speeds-kmh",
+        ",".join(f"{v:g}" for v in SMALL["speeds_kmh"]),
+        "--angles-deg",
+        "0,60",
+        "--irregularities",
+        "low",
+        "--creep",
+        "nonlinear",
+        "--eval-length-m",
+        "300",
+        "--workers",
+        "2",
+        "--no-plots",
+        "--out",
+        str(out),
+    ]
     p = cli(*args)
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline and p.poll() is None:
@@ -137,10 +164,23 @@ def test_dask_scheduler_address(tmp_path, compiled):
 
 def test_rrd_recording_of_unsafe_cases(tmp_path, compiled):
     pytest.importorskip("rerun")
-    grid = SweepGrid(speeds_kmh=(120.0,), angles_deg=(0.0, 90.0), wind_speed_ms=(35.0,),
-                     irregularities=("none",), creep=("nonlinear",), eval_length_m=30.0)  # fmt: skip
-    res = run_sweep(grid, tmp_path / "s", workers=1, progress=False, plots=False,
-                    rrd_dir=tmp_path / "rrd", rrd_unsafe_only=True)  # fmt: skip
+    grid = SweepGrid(
+        speeds_kmh=(120.0,),
+        angles_deg=(0.0, 90.0),
+        wind_speed_ms=(35.0,),
+        irregularities=("none",),
+        creep=("nonlinear",),
+        eval_length_m=30.0,
+    )
+    res = run_sweep(
+        grid,
+        tmp_path / "s",
+        workers=1,
+        progress=False,
+        plots=False,
+        rrd_dir=tmp_path / "rrd",
+        rrd_unsafe_only=True,
+    )
     assert list(res.table["safe"]) == [True, False]
     files = sorted((tmp_path / "rrd").glob("*.rrd"))
     assert len(files) == 1 and files[0].name.startswith("v120_a90_U35") and files[0].stat().st_size > 0
@@ -178,11 +218,22 @@ def test_model_failures_are_rows_but_not_stored(tmp_path, monkeypatch):
     assert len(list((tmp_path / "cases").glob("*.json"))) == 1  # the failure is recomputed next time
     assert (res.summary["errors"] == 1).all()
     # a real input error still stops the study, naming the case
-    monkeypatch.setattr(case_mod, "simulate_case",
-                        lambda case, **kw: (_ for _ in ()).throw(ParameterError("dt_s=0.01 exceeds")))
+    monkeypatch.setattr(
+        case_mod,
+        "simulate_case",
+        lambda case, **kw: (_ for _ in ()).throw(ParameterError("dt_s=0.01 exceeds")),
+    )
     with pytest.raises(ParameterError, match=r"case v120_a0_U0.*dt_s=0.01 exceeds"):
-        run_sweep(SweepGrid(**{**TINY, "speeds_kmh": (120.0, 140.0)}), tmp_path / "b", workers=1,
-                  progress=False, plots=False)  # fmt: skip
-    assert case_mod.is_model_failure(ParameterError(
-        "the statistics window [3.162, 3.1865] s has 50 samples, fewer than the 0.05 s Q/P "
-        "averaging window at dt_s=0.0005 s"))  # fmt: skip
+        run_sweep(
+            SweepGrid(**{**TINY, "speeds_kmh": (120.0, 140.0)}),
+            tmp_path / "b",
+            workers=1,
+            progress=False,
+            plots=False,
+        )
+    assert case_mod.is_model_failure(
+        ParameterError(
+            "the statistics window [3.162, 3.1865] s has 50 samples, fewer than the 0.05 s Q/P "
+            "averaging window at dt_s=0.0005 s"
+        )
+    )

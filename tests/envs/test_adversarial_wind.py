@@ -21,13 +21,19 @@ from railwind.envs.adversarial_wind import (
 from railwind.envs.speed_advisory import SpeedAdvisoryEnv
 from railwind.errors import ParameterError
 
-CALM = {"wind_speed_ms": 6.0, "wind_direction_deg": 90.0, "wind_direction_frame": "track",
-        "gust_rate_per_min": 0.0, "time_limit_s": 30.0}  # fmt: skip
+CALM = {
+    "wind_speed_ms": 6.0,
+    "wind_direction_deg": 90.0,
+    "wind_direction_frame": "track",
+    "gust_rate_per_min": 0.0,
+    "time_limit_s": 30.0,
+}
 
 
 def test_gust_rate_limit_and_budget():
-    env = AdversarialWindEnv(speed_advisory=CALM, gust_budget_ms_s=20.0, gust_max_ms=12.0,
-                             gust_rate_max_ms2=8.0)  # fmt: skip
+    env = AdversarialWindEnv(
+        speed_advisory=CALM, gust_budget_ms_s=20.0, gust_max_ms=12.0, gust_rate_max_ms2=8.0
+    )
     env.reset(seed=0)
     g_prev, left_prev = 0.0, 20.0
     for _ in range(60):
@@ -57,8 +63,7 @@ def test_adversary_reward_terms_sum_and_return_is_worst_index_growth():
             total += info[name]
         assert r == total and info["reward_index_growth"] >= 0.0
         ret += r
-        worst = max(worst, info["derailment_quotient"], info["offload_factor"],
-                    info["overturn_factor"])  # fmt: skip
+        worst = max(worst, info["derailment_quotient"], info["offload_factor"], info["overturn_factor"])
         assert info["speed_kmh"] == pytest.approx(90.0)  # the train holds its speed
         if te or tr:
             break
@@ -66,8 +71,9 @@ def test_adversary_reward_terms_sum_and_return_is_worst_index_growth():
 
 
 def _worst(gust_action):
-    env = AdversarialWindEnv(speed_advisory={**CALM, "wind_speed_ms": 8.0},
-                             train_speed_kmh=100.0, gust_budget_ms_s=1e4)  # fmt: skip
+    env = AdversarialWindEnv(
+        speed_advisory={**CALM, "wind_speed_ms": 8.0}, train_speed_kmh=100.0, gust_budget_ms_s=1e4
+    )
     env.reset(seed=4)
     worst = 0.0
     for _ in range(40):
@@ -102,8 +108,7 @@ def test_train_policies_callable_line_speed_and_pickle():
     env.reset(seed=0)
     *_, info = env.step([0.0, 0.0])
     assert info["accel_ms2"] == pytest.approx(-0.6)
-    env = AdversarialWindEnv(speed_advisory={**CALM, "initial_speed_kmh": 60.0},
-                             train_policy="line_speed")  # fmt: skip
+    env = AdversarialWindEnv(speed_advisory={**CALM, "initial_speed_kmh": 60.0}, train_policy="line_speed")
     env.reset(seed=0)
     for _ in range(30):
         *_, info = env.step([-1.0, 0.0])
@@ -142,8 +147,9 @@ def test_two_player_wrappers():
     with pytest.raises(ParameterError, match="did you mean 'gust_max_ms'"):
         AdversarialWindWrapper(base, ConstantSpeedPolicy(80.0), {"gust_mx_ms": 1.0})
 
-    prot = ProtagonistWrapper(gym.make("railwind/SpeedAdvisory-v0", config=CALM),
-                              adversary_policy=lambda o: np.array([1.0, 0.0]))  # fmt: skip
+    prot = ProtagonistWrapper(
+        gym.make("railwind/SpeedAdvisory-v0", config=CALM), adversary_policy=lambda o: np.array([1.0, 0.0])
+    )
     obs, _ = prot.reset(seed=0)
     assert prot.action_space.shape == (1,) and obs in prot.observation_space
     obs, r, *_, info = prot.step(np.array([0.0], dtype=np.float32))

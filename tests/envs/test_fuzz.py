@@ -28,11 +28,18 @@ SHORT_ROUTE = {
         },
     ]
 }
-# fmt: skip
+
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)
-weird = st.one_of(finite, st.just(float("nan")), st.just(float("inf")), st.text(max_size=3),
-                  st.none(), st.booleans(), st.lists(finite, max_size=3))  # fmt: skip
+weird = st.one_of(
+    finite,
+    st.just(float("nan")),
+    st.just(float("inf")),
+    st.text(max_size=3),
+    st.none(),
+    st.booleans(),
+    st.lists(finite, max_size=3),
+)
 
 CONFIG = st.fixed_dictionaries(
     {},
@@ -62,11 +69,17 @@ CONFIG = st.fixed_dictionaries(
 )
 #: One key corrupted (a wrong-typed or out-of-range value, or an unknown key) in a quarter of
 #: the examples: the error must be a documented validation error.
-CORRUPT = st.one_of(st.none(), st.none(), st.none(),
-                    st.tuples(st.sampled_from(sorted(SpeedAdvisoryEnv.default_config()) +
-                                              ["unknown_key"]), weird))  # fmt: skip
-ACTIONS = st.lists(st.one_of(st.floats(-3.0, 3.0), st.just(float("nan")), st.just(float("inf")),
-                             st.just(1e30)), min_size=1, max_size=12)  # fmt: skip
+CORRUPT = st.one_of(
+    st.none(),
+    st.none(),
+    st.none(),
+    st.tuples(st.sampled_from(sorted(SpeedAdvisoryEnv.default_config()) + ["unknown_key"]), weird),
+)
+ACTIONS = st.lists(
+    st.one_of(st.floats(-3.0, 3.0), st.just(float("nan")), st.just(float("inf")), st.just(1e30)),
+    min_size=1,
+    max_size=12,
+)
 
 
 def _run(env, actions, action_dim: int, terms: tuple[str, ...]) -> None:
@@ -107,15 +120,18 @@ def test_speed_advisory_fuzz(config, corrupt, actions):
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    gust=st.fixed_dictionaries({}, optional={
-        "gust_max_ms": st.one_of(st.floats(0.0, 40.0), weird),
-        "gust_budget_ms_s": st.one_of(st.floats(0.0, 100.0), weird),
-        "gust_rate_max_ms2": st.one_of(st.floats(0.1, 50.0), weird),
-        "train_policy": st.sampled_from(["constant_speed", "line_speed", "x"]),
-        "train_speed_kmh": st.one_of(st.floats(3.6, 150.0), weird),
-    }),
+    gust=st.fixed_dictionaries(
+        {},
+        optional={
+            "gust_max_ms": st.one_of(st.floats(0.0, 40.0), weird),
+            "gust_budget_ms_s": st.one_of(st.floats(0.0, 100.0), weird),
+            "gust_rate_max_ms2": st.one_of(st.floats(0.1, 50.0), weird),
+            "train_policy": st.sampled_from(["constant_speed", "line_speed", "x"]),
+            "train_speed_kmh": st.one_of(st.floats(3.6, 150.0), weird),
+        },
+    ),
     actions=ACTIONS,
-)  # fmt: skip
+)
 def test_adversarial_wind_fuzz(gust, actions):
     from railwind.envs.adversarial_wind import ADVERSARY_REWARD_TERMS
 

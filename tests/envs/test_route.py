@@ -15,14 +15,16 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def _s_curve() -> Route:
-    return Route((
-        Segment("tangent", 100.0),
-        Segment("transition", 50.0),
-        Segment("curve", 200.0, radius_m=1000.0, cant_rad=0.1, direction="left",
-                speed_limit_kmh=90.0),
-        Segment("transition", 50.0),
-        Segment("tangent", 100.0),
-    ), line_speed_kmh=120.0)  # fmt: skip
+    return Route(
+        (
+            Segment("tangent", 100.0),
+            Segment("transition", 50.0),
+            Segment("curve", 200.0, radius_m=1000.0, cant_rad=0.1, direction="left", speed_limit_kmh=90.0),
+            Segment("transition", 50.0),
+            Segment("tangent", 100.0),
+        ),
+        line_speed_kmh=120.0,
+    )
 
 
 def test_clothoid_and_cant_ramp_are_linear_and_continuous():

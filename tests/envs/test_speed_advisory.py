@@ -44,8 +44,10 @@ def _check_no_unexpected_warnings(record) -> None:
 
 @pytest.mark.parametrize("env_id", ["railwind/SpeedAdvisory-v0", "railwind/AdversarialWind-v0"])
 def test_both_checkers_pass_without_warnings(env_id):
-    env = gym.make(env_id, config={"time_limit_s": 20.0} if "Speed" in env_id else
-                   {"speed_advisory": {"time_limit_s": 20.0}})  # fmt: skip
+    env = gym.make(
+        env_id,
+        config={"time_limit_s": 20.0} if "Speed" in env_id else {"speed_advisory": {"time_limit_s": 20.0}},
+    )
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
         gym_check_env(env.unwrapped)
@@ -111,8 +113,7 @@ def test_same_seed_bit_identical_in_a_spawned_process():
         "from tests.envs.test_speed_advisory import _episode, _digest;"
         "print(_digest(*_episode(7)[:2]))"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == _digest(*_episode(7)[:2])
 
 
@@ -135,10 +136,16 @@ def test_pickle_round_trip_mid_episode():
 @pytest.mark.parametrize("cost_mode", ["indicator", "margin"])
 def test_reward_and_cost_terms_sum_exactly(cost_mode):
     # strong wind so that costs occur; no termination on the hard limit so the run goes on
-    env = SpeedAdvisoryEnv(route=PAPER, initial_speed_kmh=100.0, wind_speed_ms=14.0,
-                           wind_direction_deg=-90.0, wind_direction_frame="track",
-                           cost_mode=cost_mode, terminate_derailment_quotient=None,
-                           reward_cost_weight=0.5)  # fmt: skip
+    env = SpeedAdvisoryEnv(
+        route=PAPER,
+        initial_speed_kmh=100.0,
+        wind_speed_ms=14.0,
+        wind_direction_deg=-90.0,
+        wind_direction_frame="track",
+        cost_mode=cost_mode,
+        terminate_derailment_quotient=None,
+        reward_cost_weight=0.5,
+    )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     running, saw_cost = 0.0, False
@@ -162,10 +169,10 @@ def test_reward_and_cost_terms_sum_exactly(cost_mode):
 
 
 def _env_vs_simulate(speed_kmh: float, wind_ms: float, seconds: float):
-    r = railwind.simulate(speed_kmh, wind_speed_ms=wind_ms, wind_angle_deg=90.0,
-                          duration_s=seconds, eval_length_m=50.0)  # fmt: skip
-    env = SpeedAdvisoryEnv(load_scenario(PAPER), initial_speed_kmh=speed_kmh,
-                           wind_speed_ms=wind_ms)  # fmt: skip
+    r = railwind.simulate(
+        speed_kmh, wind_speed_ms=wind_ms, wind_angle_deg=90.0, duration_s=seconds, eval_length_m=50.0
+    )
+    env = SpeedAdvisoryEnv(load_scenario(PAPER), initial_speed_kmh=speed_kmh, wind_speed_ms=wind_ms)
     env.reset(seed=0)
     info: dict = {}
     for _ in range(int(round(seconds / env.dt))):
@@ -260,8 +267,9 @@ def test_scenario_file_documents_the_defaults():
 
 
 def test_braking_to_standstill_and_restarting():
-    env = SpeedAdvisoryEnv(initial_speed_kmh=10.0, wind_speed_ms=8.0,
-                           wind_direction_frame="track", wind_direction_deg=90.0)  # fmt: skip
+    env = SpeedAdvisoryEnv(
+        initial_speed_kmh=10.0, wind_speed_ms=8.0, wind_direction_frame="track", wind_direction_deg=90.0
+    )
     obs, _ = env.reset(seed=0)
     names = env.observation_names
     infos = []
@@ -283,12 +291,22 @@ def test_braking_to_standstill_and_restarting():
 
 
 def _mirror_run(direction: str, wind_deg: float) -> list[dict]:
-    route = {"segments": [{"type": "curve", "length_m": 3000.0, "radius_m": 800.0,
-                           "cant_rad": 0.08, "direction": direction}]}  # fmt: skip
-    env = SpeedAdvisoryEnv(route=route, initial_speed_kmh=90.0, irregularities="none",
-                           wind_speed_ms=9.0, wind_direction_deg=wind_deg,
-                           wind_direction_frame="track", turbulence=False, gust_rate_per_min=0.0,
-                           anemometer_noise_ms=0.0)  # fmt: skip
+    route = {
+        "segments": [
+            {"type": "curve", "length_m": 3000.0, "radius_m": 800.0, "cant_rad": 0.08, "direction": direction}
+        ]
+    }
+    env = SpeedAdvisoryEnv(
+        route=route,
+        initial_speed_kmh=90.0,
+        irregularities="none",
+        wind_speed_ms=9.0,
+        wind_direction_deg=wind_deg,
+        wind_direction_frame="track",
+        turbulence=False,
+        gust_rate_per_min=0.0,
+        anemometer_noise_ms=0.0,
+    )
     env.reset(seed=0)
     return [env.step([0.1])[4] for _ in range(20)]
 
@@ -320,9 +338,14 @@ def test_truncation_at_end_of_route_and_time_limit():
 
 
 def test_terminate_on_violation_ends_at_first_breach():
-    env = SpeedAdvisoryEnv(route=PAPER, initial_speed_kmh=120.0, wind_speed_ms=20.0,
-                           wind_direction_deg=90.0, wind_direction_frame="track",
-                           terminate_on_violation=True)  # fmt: skip
+    env = SpeedAdvisoryEnv(
+        route=PAPER,
+        initial_speed_kmh=120.0,
+        wind_speed_ms=20.0,
+        wind_direction_deg=90.0,
+        wind_direction_frame="track",
+        terminate_on_violation=True,
+    )
     env.reset(seed=0)
     for _ in range(100):
         _, r, te, tr, info = env.step([0.0])

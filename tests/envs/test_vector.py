@@ -15,8 +15,7 @@ SHORT = {"time_limit_s": 0.5, "wind_speed_ms": 8.0}  # 5 steps: autoreset is exe
 
 
 def test_make_vec_sync_autoresets():
-    envs = gym.make_vec("railwind/SpeedAdvisory-v0", num_envs=2, vectorization_mode="sync",
-                        config=SHORT)  # fmt: skip
+    envs = gym.make_vec("railwind/SpeedAdvisory-v0", num_envs=2, vectorization_mode="sync", config=SHORT)
     obs, info = envs.reset(seed=[1, 2])
     assert obs.shape == (2, 27) and obs.dtype == np.float32 and not np.array_equal(obs[0], obs[1])
     for _ in range(7):
@@ -29,8 +28,9 @@ def test_make_vec_sync_autoresets():
 @pytest.mark.parametrize("env_id", ["railwind/SpeedAdvisory-v0", "railwind/AdversarialWind-v0"])
 def test_make_vec_async_in_spawned_workers(env_id):
     cfg = SHORT if "Speed" in env_id else {"speed_advisory": SHORT}
-    envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="async",
-                        vector_kwargs={"context": "spawn"}, config=cfg)  # fmt: skip
+    envs = gym.make_vec(
+        env_id, num_envs=2, vectorization_mode="async", vector_kwargs={"context": "spawn"}, config=cfg
+    )
     envs.reset(seed=0)
     actions = np.zeros(envs.action_space.shape, dtype=np.float32)
     for _ in range(6):
@@ -41,11 +41,13 @@ def test_make_vec_async_in_spawned_workers(env_id):
 
 @pytest.mark.slow
 def test_sb3_dummy_and_subproc_vec_env():
-    dummy = make_vec_env("railwind/SpeedAdvisory-v0", n_envs=2, seed=0, env_kwargs=SHORT,
-                         vec_env_cls=DummyVecEnv)  # fmt: skip
+    dummy = make_vec_env(
+        "railwind/SpeedAdvisory-v0", n_envs=2, seed=0, env_kwargs=SHORT, vec_env_cls=DummyVecEnv
+    )
     # spawned (forkserver) workers never imported railwind: the module-prefixed id registers
-    sub = make_vec_env("railwind.envs:SpeedAdvisory-v0", n_envs=2, seed=0, env_kwargs=SHORT,
-                       vec_env_cls=SubprocVecEnv)  # fmt: skip
+    sub = make_vec_env(
+        "railwind.envs:SpeedAdvisory-v0", n_envs=2, seed=0, env_kwargs=SHORT, vec_env_cls=SubprocVecEnv
+    )
     od, osub = dummy.reset(), sub.reset()
     assert np.array_equal(od, osub)  # same seeds, same episodes, in or out of process
     ends = 0

@@ -30,8 +30,7 @@ def _bodies():
         x_st = dofs.WHEELSET_BOGIE_SIGN[k] * L_C + dofs.WHEELSET_AXLE_SIGN[k] * L_W
         out.append((dofs.index(f"{w}.y"), M_W, P.wheelset.I_x_kgm2, R0, x_st))
     for i, t in enumerate(dofs.BOGIES):
-        out.append((dofs.index(f"{t}.y"), M_T, P.bogie.I_x_kgm2, P.geometry.h_t_m,
-                    (1 - 2 * i) * L_C))  # fmt: skip
+        out.append((dofs.index(f"{t}.y"), M_T, P.bogie.I_x_kgm2, P.geometry.h_t_m, (1 - 2 * i) * L_C))
     out.append((dofs.index("c.y"), M_C, P.car.I_x_kgm2, P.geometry.h_c_m, 0.0))
     return out
 
@@ -274,10 +273,27 @@ def test_compiled_equals_python():
     dx_py = np.empty_like(dx_jit)
     w = sim.wind
     rhs.py_func(
-        0.0, x, dx_py, sim.packed_params, sim._minv, 30.0, CURVE_KAPPA, CURVE_CANT, 0.0, 0.0,
-        *sim._irr, w.t0_s, w.dt_s, w.along_ms, w.vertical_ms, math.radians(w.angle_deg),
-        sim._aero_tab, np.zeros((5, 8)), np.zeros(sim._work.shape), np.zeros(5),
-    )  # fmt: skip
+        0.0,
+        x,
+        dx_py,
+        sim.packed_params,
+        sim._minv,
+        30.0,
+        CURVE_KAPPA,
+        CURVE_CANT,
+        0.0,
+        0.0,
+        *sim._irr,
+        w.t0_s,
+        w.dt_s,
+        w.along_ms,
+        w.vertical_ms,
+        math.radians(w.angle_deg),
+        sim._aero_tab,
+        np.zeros((5, 8)),
+        np.zeros(sim._work.shape),
+        np.zeros(5),
+    )
     np.testing.assert_allclose(dx_py, dx_jit, rtol=1e-12, atol=1e-9)
 
 

@@ -20,8 +20,9 @@ W = P.wheelset
 def free_wheelset_sim(dt_s: float = 5e-4):
     sim = make_sim(dt_s, creep="linear", flange=False, bump_stop=False)
     sim.lock(*dofs.BOGIES, dofs.CAR)
-    sim.override(KPX=0.0, KPY=0.0, KPZ=0.0, CPX=0.0, CPY=0.0, CPZ=0.0, S0P=0.0,
-                 PS=W.mass_kg * P.environment.g_ms2 / 2)  # fmt: skip
+    sim.override(
+        KPX=0.0, KPY=0.0, KPZ=0.0, CPX=0.0, CPY=0.0, CPZ=0.0, S0P=0.0, PS=W.mass_kg * P.environment.g_ms2 / 2
+    )
     return sim
 
 

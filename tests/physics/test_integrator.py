@@ -65,8 +65,12 @@ def test_rk4_matches_dop853_full_model():
     x0 = sim.x.copy()
     ref = solve_ivp(
         lambda t, x: sim.derivative(t, x, V, CURVE_KAPPA, CURVE_CANT),
-        (0.0, T), x0, method="DOP853", rtol=1e-10, atol=1e-13,
-    )  # fmt: skip
+        (0.0, T),
+        x0,
+        method="DOP853",
+        rtol=1e-10,
+        atol=1e-13,
+    )
     assert ref.success
     chunk = sim.advance(int(round(T / sim.dt_s)), V, CURVE_KAPPA, CURVE_CANT, record_every=10**6)
     assert chunk.status == 0
@@ -117,8 +121,7 @@ def test_split_calls_equal_one_call_and_count_each_state_once():
     def run(chunks):
         sim, V = _full_nonlinear_sim(5e-4, wind_ms=12.0)
         for n in chunks:
-            chunk = sim.advance(n, V, CURVE_KAPPA, CURVE_CANT, record_every=10**6,
-                                record_state=False)  # fmt: skip
+            chunk = sim.advance(n, V, CURVE_KAPPA, CURVE_CANT, record_every=10**6, record_state=False)
             assert chunk.status == 0
         return sim
 

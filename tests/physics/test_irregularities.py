@@ -154,9 +154,7 @@ def test_hermite_njit_equals_evaluate():
     # to 1e-15 m (and m/m) everywhere, including before/after the grid and on the nodes.
     p = generate_irregularities("low", 11, 200.0, channels="full")
     rng = np.random.default_rng(0)
-    s = np.concatenate(
-        [rng.uniform(p.s0_m - 5.0, p.s_end_m + 5.0, 2000), p.s_grid_m[::97], [p.s_end_m]]
-    )
+    s = np.concatenate([rng.uniform(p.s0_m - 5.0, p.s_end_m + 5.0, 2000), p.s_grid_m[::97], [p.s_end_m]])
     val, slope = p.evaluate(s)
     ov, os_ = np.empty(4), np.empty(4)
     for j, sj in enumerate(s):

@@ -194,9 +194,7 @@ def test_integral_time_scale():
     # Expected: T_u = S_uu(0) / (4 sigma_u^2) (one-sided S in Hz) with sigma_u^2 = 6 u*^2,
     # computed here from the PSD itself; 25 z / (3 U) = 1.94 s at 17.2 m/s.
     s0 = psd_longitudinal(0.0, U, Z, Z0)
-    assert integral_time_scale_u(U, Z) == pytest.approx(
-        s0 / (4.0 * 6.0 * friction_velocity(U, Z, Z0) ** 2)
-    )
+    assert integral_time_scale_u(U, Z) == pytest.approx(s0 / (4.0 * 6.0 * friction_velocity(U, Z, Z0) ** 2))
     assert integral_time_scale_u(U, Z) == pytest.approx(1.938, abs=1e-3)
 
 

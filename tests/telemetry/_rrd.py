@@ -43,8 +43,7 @@ def load(path: str | Path) -> dict[str, Entity]:
         ent = out.setdefault(name, Entity())
         rb = chunk.to_record_batch()
         timelines = set(chunk.timeline_names)
-        comps = {n: rb.column(n).to_pylist() for n in rb.schema.names
-                 if n != CONTROL and n not in timelines}  # fmt: skip
+        comps = {n: rb.column(n).to_pylist() for n in rb.schema.names if n != CONTROL and n not in timelines}
         if chunk.is_static:
             ent.static.update({k: v[-1] for k, v in comps.items()})
         else:

@@ -13,8 +13,14 @@ from ._rrd import load  # noqa: E402
 
 # The paper's worst case (90 deg, irregularities on, nonlinear creep) for 2 s: the wind ramps in
 # from 0.8 s at 300 km/h, so the recording has wind, irregularities and moving indices.
-WORST_SHORT = dict(speed_kmh=300.0, wind_angle_deg=90.0, irregularities="low", creep="nonlinear",
-                   duration_s=2.0, eval_length_m=10.0)  # fmt: skip
+WORST_SHORT = dict(
+    speed_kmh=300.0,
+    wind_angle_deg=90.0,
+    irregularities="low",
+    creep="nonlinear",
+    duration_s=2.0,
+    eval_length_m=10.0,
+)
 
 
 @pytest.fixture(scope="session")

@@ -53,8 +53,7 @@ def test_quaternion_of_the_track_frame_matches_track_to_world():
     for v in ([1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [0.3, -2.0, 1.5]):
         v = np.tile(v, (3, 1))
         o, _ = geo.centreline(s, kappa)
-        np.testing.assert_allclose(_rotate(q, v) + o, geo.track_to_world(s, v, kappa, cant),
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(_rotate(q, v) + o, geo.track_to_world(s, v, kappa, cant), atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0)
 
 

@@ -41,11 +41,23 @@ def _same(a, b, **kw):
 def test_entity_paths_mirror_the_vehicle(worst_entities):
     ents = set(worst_entities)
     expected = {
-        "vehicle/car", "vehicle/bogie/t1", "vehicle/bogie/t2", "track/rail/L", "track/rail/R",
-        "track/sleepers", "wind/arrow", "summary", "indices/qp/limit", "indices/offload/limit",
-        "indices/overturn/limit_pos", "indices/overturn/limit_neg", "motion/speed_kmh",
-        "wind/speed_ms", "wind/yaw_deg", "wind/angle_deg",
-    }  # fmt: skip
+        "vehicle/car",
+        "vehicle/bogie/t1",
+        "vehicle/bogie/t2",
+        "track/rail/L",
+        "track/rail/R",
+        "track/sleepers",
+        "wind/arrow",
+        "summary",
+        "indices/qp/limit",
+        "indices/offload/limit",
+        "indices/overturn/limit_pos",
+        "indices/overturn/limit_neg",
+        "motion/speed_kmh",
+        "wind/speed_ms",
+        "wind/yaw_deg",
+        "wind/angle_deg",
+    }
     expected |= {f"vehicle/wheelset/{w}" for w in dofs.WHEELSETS}
     expected |= {f"vehicle/wheelset/{w[:-1]}/wheel/{w[-1]}" for w in dofs.WHEEL_NAMES}
     for root in ("indices/qp", "indices/qp_mean", "indices/offload", "forces/P", "forces/Q"):
@@ -159,8 +171,7 @@ def test_irregularities_are_drawn_exaggerated(tmp_path):
     # tangent, level track: the L rail's y is a + k_irr * y_rL(s) and its z is k_irr * z_rL(s)
     prof = generate_irregularities("low", 3, 200.0)
     t = np.linspace(0.0, 2.0, 5)
-    traj = Trajectory(t_s=t, x=np.zeros((5, dofs.N_STATE)), speed_kmh=np.full(5, 180.0),
-                      irregularities=prof)  # fmt: skip
+    traj = Trajectory(t_s=t, x=np.zeros((5, dofs.N_STATE)), speed_kmh=np.full(5, 180.0), irregularities=prof)
     write_trajectory(traj, tmp_path / "irr.rrd", exaggeration=1.0, irregularity_exaggeration=50.0)
     e = load(tmp_path / "irr.rrd")
     pts = np.asarray(e["track/rail/L"].static["LineStrips3D:strips"][0])

@@ -62,9 +62,17 @@ class StubSpeedEnv(gym.Env):
         self.k += 1
         P, Q = chunk.wheel[-1, W_P], chunk.wheel[-1, W_Q]
         terms = {"progress": self.speed_ms / 30.0, "safety": -float(np.max(np.abs(Q / P)))}
-        info = {"P_N": P, "Q_N": Q, "aero": chunk.aero[-1], "speed_ms": self.speed_ms,
-                "wind_angle_deg": 90.0, "reward_terms": terms, "cost": 0.0,
-                "episode_cost": 0.0, "outcome": "running"}  # fmt: skip
+        info = {
+            "P_N": P,
+            "Q_N": Q,
+            "aero": chunk.aero[-1],
+            "speed_ms": self.speed_ms,
+            "wind_angle_deg": 90.0,
+            "reward_terms": terms,
+            "cost": 0.0,
+            "episode_cost": 0.0,
+            "outcome": "running",
+        }
         return self._obs(), sum(terms.values()), False, self.k >= self.n_steps, info
 
 
@@ -118,8 +126,7 @@ def test_frames_hold_the_simulator_state_info_terms_and_actions(tmp_path):
     reward = e["env/reward"].values(SCALAR)
     assert math.isnan(reward[0])
     np.testing.assert_allclose(reward[1:], [s[1] for s in steps])
-    np.testing.assert_allclose(e["env/action/0"].values(SCALAR)[1:], [s[0][0] for s in steps],
-                               rtol=1e-7)  # fmt: skip
+    np.testing.assert_allclose(e["env/action/0"].values(SCALAR)[1:], [s[0][0] for s in steps], rtol=1e-7)
     assert "env/info/cost" in e and "env/info/outcome" not in e  # strings are not series
     # wheel forces and indices from info; speed from info
     grey = e["vehicle/wheelset/w11/wheel/L"].values("Boxes3D:colors")[0]
@@ -140,8 +147,7 @@ def test_decimate_and_max_steps(tmp_path):
     _run(env, 1)
     e = load(tmp_path / "railwind-episode-0.rrd")
     np.testing.assert_array_equal(e["vehicle/car"].times["step"], [0, 5, 10, 12])
-    env = RecordRerun(StubSpeedEnv(12), tmp_path / "cap", episode_trigger=lambda e: True,
-                      max_steps=3)  # fmt: skip
+    env = RecordRerun(StubSpeedEnv(12), tmp_path / "cap", episode_trigger=lambda e: True, max_steps=3)
     _run(env, 1)
     e = load(tmp_path / "cap" / "railwind-episode-0.rrd")
     np.testing.assert_array_equal(e["dofs/c.y"].times["step"], [0, 1, 2, 3])
@@ -157,9 +163,7 @@ class _LeftCurve:
 
 
 def test_track_follows_the_env_route(tmp_path):
-    stub = StubSpeedEnv(
-        30, s0_m=60.0, level="none"
-    )  # the drawing only; the stub's physics stays on R_M
+    stub = StubSpeedEnv(30, s0_m=60.0, level="none")  # the drawing only; the stub's physics stays on R_M
     stub.route = _LeftCurve()
     env = RecordRerun(stub, tmp_path, episode_trigger=lambda e: True)
     _run(env, 1)
@@ -180,8 +184,7 @@ def test_track_follows_the_env_route(tmp_path):
 
 
 def test_generic_env_without_railwind_parts(tmp_path):
-    env = RecordRerun(gym.make("CartPole-v1"), tmp_path, episode_trigger=lambda e: True,
-                      record_obs=True)  # fmt: skip
+    env = RecordRerun(gym.make("CartPole-v1"), tmp_path, episode_trigger=lambda e: True, record_obs=True)
     env.reset(seed=1)
     for _ in range(5):
         env.step(env.action_space.sample())
@@ -214,9 +217,7 @@ def test_registered_speed_advisory_env_if_present(tmp_path):
     e = load(env.recorded_paths[0])
     # the simulator inside the env gives the 3D vehicle and the DOFs
     assert {"vehicle/car", "track/rail/L", "wind/arrow", "dofs/c.phi"} <= set(e)
-    np.testing.assert_array_equal(
-        e["dofs/w22.psi"].values(SCALAR)[-1], sim.x[dofs.index("w22.psi")]
-    )
+    np.testing.assert_array_equal(e["dofs/w22.psi"].values(SCALAR)[-1], sim.x[dofs.index("w22.psi")])
     # the env's worst-wheel indices are plotted against the limits
     qp = e["indices/qp/worst"].values(SCALAR)
     np.testing.assert_allclose(qp[1:], [i["derailment_quotient"] for i in infos])

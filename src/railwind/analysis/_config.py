@@ -88,8 +88,7 @@ def parse_number_list(name: str, text: str, *, integer: bool = False) -> list:
                 if not step > 0 or stop < start:
                     raise ValueError
                 n = int(math.floor((stop - start) / step + 1e-9))
-                out.extend(start + k * step if integer else round(start + k * step, 10)
-                           for k in range(n + 1))  # fmt: skip
+                out.extend(start + k * step if integer else round(start + k * step, 10) for k in range(n + 1))
             else:
                 out.append(conv(part))
         except ValueError:
@@ -155,10 +154,9 @@ class Config:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            f.name: list(getattr(self, f.name)) if f.name in self.LIST_FIELDS
-            else getattr(self, f.name)
+            f.name: list(getattr(self, f.name)) if f.name in self.LIST_FIELDS else getattr(self, f.name)
             for f in fields(self)
-        }  # fmt: skip
+        }
 
 
 def _validate_sim_options(self: Config) -> None:

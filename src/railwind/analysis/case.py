@@ -44,8 +44,7 @@ FAILED_OUTCOMES = ("overturned", "derailed", "diverged", "error")
 WIND_PROFILES = ("standard", "slow_ramp", "gust")
 
 #: Leading table columns, in this order (the grid fields of the issue).
-GRID_COLUMNS = ("speed_kmh", "wind_angle_deg", "wind_speed_ms", "irregularities", "creep", "seed",
-                "wind_to")  # fmt: skip
+GRID_COLUMNS = ("speed_kmh", "wind_angle_deg", "wind_speed_ms", "irregularities", "creep", "seed", "wind_to")
 #: Then the verdict and the three headline indices: the maximum with its wheel and time, and
 #: beside it the settled value (mean over the end of the window) with its wheel.
 HEADLINE_COLUMNS = ("outcome", "safe") + tuple(
@@ -102,8 +101,14 @@ class Case(RunOptions):
         runs once; parameters of a profile not in use are dropped.
         """
         if self.wind_speed_ms == 0.0:
-            return self.replace(wind_angle_deg=0.0, turbulence=False, wind_profile="standard",
-                            ramp_s=None, gust_peak_factor=None, gust_time_constant_s=None)  # fmt: skip
+            return self.replace(
+                wind_angle_deg=0.0,
+                turbulence=False,
+                wind_profile="standard",
+                ramp_s=None,
+                gust_peak_factor=None,
+                gust_time_constant_s=None,
+            )
         if self.wind_profile == "gust":
             return self.replace(turbulence=False, ramp_s=None)
         if self.wind_profile == "slow_ramp":
@@ -155,8 +160,13 @@ def case_key(case: dict[str, Any], code: str) -> str:
     the case, plus the limit sets registered from outside the package
     (:func:`~railwind.analysis.store.limit_set_key`, empty for the built-in sets), so a key
     changes exactly when one of them does."""
-    payload = {"schema": STORE_SCHEMA, "railwind": railwind.__version__, "code": code, "case": case,
-               **limit_set_key()}  # fmt: skip
+    payload = {
+        "schema": STORE_SCHEMA,
+        "railwind": railwind.__version__,
+        "code": code,
+        "case": case,
+        **limit_set_key(),
+    }
     text = json.dumps(payload, sort_keys=True, allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -223,10 +233,14 @@ def simulate_wind_series(
     t_ramp, t_window = schedule(speed_kmh, kwargs.get("params"), preset_name=name, wind_ramp_s=ramp)
     t_window += float(window_delay_s)
     return simulate(
-        speed_kmh, wind_angle_deg=wind_angle_deg, wind_series=wind_along,
-        window_delay_s=window_delay_s, duration_s=float(duration(t_ramp, t_window)),
-        on_divergence="report", **kwargs,
-    )  # fmt: skip
+        speed_kmh,
+        wind_angle_deg=wind_angle_deg,
+        wind_series=wind_along,
+        window_delay_s=window_delay_s,
+        duration_s=float(duration(t_ramp, t_window)),
+        on_divergence="report",
+        **kwargs,
+    )
 
 
 def gust_timing(case: Case) -> tuple[float, float, float]:
@@ -262,9 +276,11 @@ def run_gust(case: Case):
     kw.pop("turbulence")
     kw.pop("duration_s")
     return simulate_wind_series(
-        kw.pop("speed_kmh"), along, duration=lambda t_ramp, t_window: t_window + lead + 5.0 * T,
+        kw.pop("speed_kmh"),
+        along,
+        duration=lambda t_ramp, t_window: t_window + lead + 5.0 * T,
         **kw,
-    )  # fmt: skip
+    )
 
 
 #: Default ramp of the ``slow_ramp`` (steady) wind [s]: several periods of the car-body roll and
@@ -292,10 +308,12 @@ def run_slow_ramp(case: Case):
     v_ms = case.speed_kmh / 3.6
     delay = max(T - case.wind_ramp_s, 0.0)  # simulate's window opens wind_ramp_s after the ramp start
     return simulate_wind_series(
-        kw.pop("speed_kmh"), lambda tw, t_ramp, t_window: U * cosine_ramp(tw, t_ramp, T),
+        kw.pop("speed_kmh"),
+        lambda tw, t_ramp, t_window: U * cosine_ramp(tw, t_ramp, T),
         duration=lambda t_ramp, t_window: t_window + case.eval_length_m / v_ms,
-        window_delay_s=delay, **kw,
-    )  # fmt: skip
+        window_delay_s=delay,
+        **kw,
+    )
 
 
 @strict_keywords
@@ -345,10 +363,14 @@ def limit_columns(result, case: Case) -> dict[str, Any]:
         # One LoadRecord for all sets: validating and windowing the (n, 8) arrays once instead
         # of once per set saves ~30 % of the criteria time (~8 % of a case).
         rec = criteria.LoadRecord.from_arrays(
-            result.t_s, result.P_N, result.Q_N, result.static_wheel_load_N,
-            window_start_s=float(s["window_s"][0]), dt_s=float(s["dt_s"]),
+            result.t_s,
+            result.P_N,
+            result.Q_N,
+            result.static_wheel_load_N,
+            window_start_s=float(s["window_s"][0]),
+            dt_s=float(s["dt_s"]),
             speed_ms=case.speed_kmh / 3.6,
-        )  # fmt: skip
+        )
     for name, ls in criteria.LIMIT_SETS.items():
         ev = None
         if rec is not None:
@@ -449,8 +471,14 @@ def run_case(
         # summarise): report it as a row, but do not store it, so a fixed model computes it.
         row = error_row(case, f"{type(exc).__name__}: {exc}")
         meta["elapsed_s"] = time.perf_counter() - t0
-        return {"key": case.key(), "case": case.to_dict(), "row": row, "columns": list(row),
-                "meta": meta, "store": False}  # fmt: skip
+        return {
+            "key": case.key(),
+            "case": case.to_dict(),
+            "row": row,
+            "columns": list(row),
+            "meta": meta,
+            "store": False,
+        }
     row = case_row(case, result)
     # wall and CPU time: on a shared machine only the CPU time measures the case's own cost
     meta["elapsed_s"], meta["cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
@@ -462,5 +490,4 @@ def run_case(
         except Exception as exc:  # a broken recording must not lose the computed row
             meta["rrd_error"] = f"{type(exc).__name__}: {exc}"
     # The store writes JSON with sorted keys; "columns" keeps the row's column order.
-    return {"key": case.key(), "case": case.to_dict(), "row": row, "columns": list(row),
-            "meta": meta}
+    return {"key": case.key(), "case": case.to_dict(), "row": row, "columns": list(row), "meta": meta}

@@ -37,6 +37,7 @@ _LIMIT_SET_NAMES = " | ".join(LIMIT_SETS)
 # Shared flags (config, output, engine)
 # ---------------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Study:
     """The flags every study shares: config file, output folder, engine, figures, progress."""
@@ -152,9 +153,7 @@ def sweep(
     wind_speed_ms: Annotated[
         str | None, typer.Option(help="Mean wind speed(s) U [m/s] (default 17.2).")
     ] = None,
-    irregularities: Annotated[
-        str | None, typer.Option(help="none,low,high (default none,low).")
-    ] = None,
+    irregularities: Annotated[str | None, typer.Option(help="none,low,high (default none,low).")] = None,
     creep: Annotated[
         str | None, typer.Option(help="linear,nonlinear,paper (default linear,nonlinear).")
     ] = None,
@@ -180,28 +179,42 @@ def sweep(
         if rrd_dir is not None:
             check_recording_available()
         axes = dict(
-            speeds_kmh=_floats("speeds_kmh", speeds_kmh), angles_deg=_floats("angles_deg", angles_deg),
-            wind_speed_ms=_floats("wind_speed_ms", wind_speed_ms), irregularities=_strs(irregularities),
-            creep=_strs(creep), seeds=_ints("seeds", seeds), wind_to=_ints("wind_to", wind_to),
+            speeds_kmh=_floats("speeds_kmh", speeds_kmh),
+            angles_deg=_floats("angles_deg", angles_deg),
+            wind_speed_ms=_floats("wind_speed_ms", wind_speed_ms),
+            irregularities=_strs(irregularities),
+            creep=_strs(creep),
+            seeds=_ints("seeds", seeds),
+            wind_to=_ints("wind_to", wind_to),
         )
         grid, res, engine_name = study.run(
-            SweepGrid, {**axes, "limit_set": limit_set, **run_options}, run_sweep, rrd_dir=rrd_dir,
+            SweepGrid,
+            {**axes, "limit_set": limit_set, **run_options},
+            run_sweep,
+            rrd_dir=rrd_dir,
             rrd_unsafe_only=rrd_unsafe_only,
         )
         out = study.out
-        print_frame(res.summary, f"railwind sweep: verdict of limit set {grid.limit_set!r}, "
-                                 "maxima over speed per curve", headers=SUMMARY_HEADERS)  # fmt: skip
+        print_frame(
+            res.summary,
+            f"railwind sweep: verdict of limit set {grid.limit_set!r}, maxima over speed per curve",
+            headers=SUMMARY_HEADERS,
+        )
         typer.echo(
             f"{res.n_cases} cases ({res.n_computed} computed, {res.n_skipped} from the store) in "
             f"{res.wall_s:.1f} s ({res.cases_per_s:.2f} cases/s) on {engine_name}"
         )
-        typer.echo(f"table: {out / 'sweep.parquet'} and .csv"
-                   + (f"; figures: {out / 'figures'}" if study.plots else ""))  # fmt: skip
+        typer.echo(
+            f"table: {out / 'sweep.parquet'} and .csv"
+            + (f"; figures: {out / 'figures'}" if study.plots else "")
+        )
         errors = res.table[res.table["outcome"] == "error"]
         if len(errors):
-            typer.echo(f"warning: {len(errors)} case(s) could not be simulated (outcome 'error', "
-                       f"not stored; recomputed next run), e.g. {errors['error'].iloc[0]}",
-                       err=True)  # fmt: skip
+            typer.echo(
+                f"warning: {len(errors)} case(s) could not be simulated (outcome 'error', "
+                f"not stored; recomputed next run), e.g. {errors['error'].iloc[0]}",
+                err=True,
+            )
 
     _guard(work)
 
@@ -216,9 +229,7 @@ def sweep(
 def cwc(
     study: Study,
     run_options: dict,
-    speeds_kmh: Annotated[
-        str | None, typer.Option(help="Vehicle speeds [km/h] (default 60:300:40).")
-    ] = None,
+    speeds_kmh: Annotated[str | None, typer.Option(help="Vehicle speeds [km/h] (default 60:300:40).")] = None,
     angles_deg: Annotated[str | None, typer.Option(help="Wind angles [deg] (default 90,60,30).")] = None,
     scenario: Annotated[
         str | None, typer.Option(help="steady (5 s ramp) | step (1.5 s ramp) | turbulent | gust.")
@@ -246,19 +257,37 @@ def cwc(
         from railwind.analysis.cwc import CWCConfig, run_cwc
         from railwind.analysis.tables import print_frame
 
-        cfg, res, _ = study.run(CWCConfig, dict(
-            speeds_kmh=_floats("speeds_kmh", speeds_kmh), angles_deg=_floats("angles_deg", angles_deg),
-            scenario=scenario, criterion=criterion, wind_to=_ints("wind_to", wind_to),
-            irregularities=irregularities, creep=creep, seeds=_ints("seeds", seeds),
-            u_max_ms=u_max_ms, tol_ms=tol_ms, ramp_s=ramp_s, gust_peak_factor=gust_peak_factor,
-            gust_time_constant_s=gust_time_constant_s, **run_options,
-        ), run_cwc)  # fmt: skip
+        cfg, res, _ = study.run(
+            CWCConfig,
+            dict(
+                speeds_kmh=_floats("speeds_kmh", speeds_kmh),
+                angles_deg=_floats("angles_deg", angles_deg),
+                scenario=scenario,
+                criterion=criterion,
+                wind_to=_ints("wind_to", wind_to),
+                irregularities=irregularities,
+                creep=creep,
+                seeds=_ints("seeds", seeds),
+                u_max_ms=u_max_ms,
+                tol_ms=tol_ms,
+                ramp_s=ramp_s,
+                gust_peak_factor=gust_peak_factor,
+                gust_time_constant_s=gust_time_constant_s,
+                **run_options,
+            ),
+            run_cwc,
+        )
         out = study.out
         cols = ["speed_kmh", "wind_angle_deg", "u_crit_ms", "worse_wind_to", "status"]
-        print_frame(res.summary[cols], f"railwind cwc: {cfg.scenario} wind, criterion {cfg.criterion}",
-                    float_fmt="{:.2f}")  # fmt: skip
-        typer.echo(f"{res.n_evaluations} evaluations ({res.n_computed} computed) in {res.wall_s:.1f} s; "
-                   f"balance speed {res.balance_speed_kmh:.1f} km/h")  # fmt: skip
+        print_frame(
+            res.summary[cols],
+            f"railwind cwc: {cfg.scenario} wind, criterion {cfg.criterion}",
+            float_fmt="{:.2f}",
+        )
+        typer.echo(
+            f"{res.n_evaluations} evaluations ({res.n_computed} computed) in {res.wall_s:.1f} s; "
+            f"balance speed {res.balance_speed_kmh:.1f} km/h"
+        )
         typer.echo(f"curves: {out / 'cwc_summary.csv'}; per direction: {out / 'cwc.csv'}")
 
     _guard(work)
@@ -291,17 +320,28 @@ def risk(
         from railwind.analysis.risk import RiskConfig, run_risk
         from railwind.analysis.tables import print_frame
 
-        cfg, res, _ = study.run(RiskConfig, dict(
-            speed_kmh=speed_kmh, wind_speed_ms=wind_speed_ms, wind_angle_deg=wind_angle_deg,
-            irregularities=irregularities, creep=creep, wind_to=_ints("wind_to", wind_to),
-            n_samples=n_samples, base_seed=base_seed, **run_options,
-        ), run_risk)  # fmt: skip
+        cfg, res, _ = study.run(
+            RiskConfig,
+            dict(
+                speed_kmh=speed_kmh,
+                wind_speed_ms=wind_speed_ms,
+                wind_angle_deg=wind_angle_deg,
+                irregularities=irregularities,
+                creep=creep,
+                wind_to=_ints("wind_to", wind_to),
+                n_samples=n_samples,
+                base_seed=base_seed,
+                **run_options,
+            ),
+            run_risk,
+        )
         e = res.estimates
-        shown = e[e["wind_to"] == "worse"][["quantity", "k", "n", "p", "lo", "hi", "worse_wind_to",
-                                            "errors"]]  # fmt: skip
+        shown = e[e["wind_to"] == "worse"][["quantity", "k", "n", "p", "lo", "hi", "worse_wind_to", "errors"]]
         print_frame(shown, f"railwind risk: P(exceedance), worse of wind_to {list(cfg.wind_to)}")
-        typer.echo(f"{len(res.samples)} runs ({res.n_computed} computed) in {res.wall_s:.1f} s; "
-                   f"estimates: {study.out / 'risk.csv'}")  # fmt: skip
+        typer.echo(
+            f"{len(res.samples)} runs ({res.n_computed} computed) in {res.wall_s:.1f} s; "
+            f"estimates: {study.out / 'risk.csv'}"
+        )
 
     _guard(work)
 

@@ -141,8 +141,10 @@ class CWCConfig(SimOptions):
         if self.creep is None:
             raise ParameterError(f"creep=None is not allowed; {spec('creep').describe()}")
         if 0.0 in self.angles_deg:
-            raise ParameterError("angles_deg must not contain 0: a wind along the track has no "
-                                 "critical speed; allowed range (0, 180] deg")  # fmt: skip
+            raise ParameterError(
+                "angles_deg must not contain 0: a wind along the track has no "
+                "critical speed; allowed range (0, 180] deg"
+            )
         check_choice("scenario", self.scenario, SCENARIOS)
         check_choice("criterion", self.criterion, tuple(criteria.LIMIT_SETS))
         u_max = check_range("u_max_ms", self.u_max_ms, 0.0, spec("wind_speed_ms").high, unit="m/s")
@@ -151,11 +153,15 @@ class CWCConfig(SimOptions):
         if self.ramp_s is not None:
             self._set("ramp_s", check_range("ramp_s", self.ramp_s, 0.0, 120.0, unit="s"))
         if self.gust_peak_factor is not None:
-            self._set("gust_peak_factor", check_range("gust_peak_factor", self.gust_peak_factor,
-                                                      0.0, 10.0, low_inclusive=True))  # fmt: skip
+            self._set(
+                "gust_peak_factor",
+                check_range("gust_peak_factor", self.gust_peak_factor, 0.0, 10.0, low_inclusive=True),
+            )
         if self.gust_time_constant_s is not None:
-            self._set("gust_time_constant_s", check_range(
-                "gust_time_constant_s", self.gust_time_constant_s, 0.0, 60.0, unit="s"))
+            self._set(
+                "gust_time_constant_s",
+                check_range("gust_time_constant_s", self.gust_time_constant_s, 0.0, 60.0, unit="s"),
+            )
         self._validate_sim_options()
 
     def case(self, speed_kmh: float, angle_deg: float, wind_to: int, seed: int, U: float) -> Case:
@@ -163,11 +169,19 @@ class CWCConfig(SimOptions):
         opts["turbulence"] = self.scenario == "turbulent"
         profile = {"steady": "slow_ramp", "gust": "gust"}.get(self.scenario, "standard")
         return Case(
-            speed_kmh=speed_kmh, wind_angle_deg=angle_deg, wind_speed_ms=U,
-            irregularities=self.irregularities, creep=self.creep, seed=seed, wind_to=wind_to,
-            wind_profile=profile, ramp_s=self.ramp_s, gust_peak_factor=self.gust_peak_factor,
-            gust_time_constant_s=self.gust_time_constant_s, **opts,
-        ).canonical()  # fmt: skip
+            speed_kmh=speed_kmh,
+            wind_angle_deg=angle_deg,
+            wind_speed_ms=U,
+            irregularities=self.irregularities,
+            creep=self.creep,
+            seed=seed,
+            wind_to=wind_to,
+            wind_profile=profile,
+            ramp_s=self.ramp_s,
+            gust_peak_factor=self.gust_peak_factor,
+            gust_time_constant_s=self.gust_time_constant_s,
+            **opts,
+        ).canonical()
 
 
 @dataclass
@@ -345,20 +359,32 @@ def _cwc_result(
 
     by_dir = tidy_frame([_chain_row(c, config) for c in chains])
     summary = _summarize(by_dir)
-    vb = preset(config.preset).balance_speed_ms(config.radius_m, config.cant_rad) * 3.6 \
-        if math.isfinite(config.radius_m) and config.cant_rad > 0 else math.nan  # fmt: skip
+    vb = (
+        preset(config.preset).balance_speed_ms(config.radius_m, config.cant_rad) * 3.6
+        if math.isfinite(config.radius_m) and config.cant_rad > 0
+        else math.nan
+    )
     files = write_table(by_dir, out_p, "cwc") + write_table(summary, out_p, "cwc_summary")
     result = CWCResult(
-        summary=summary, by_direction=by_dir, config=config, balance_speed_kmh=vb, out=out_p,
-        n_evaluations=n_eval, n_computed=n_computed, wall_s=wall_s, files=files,
+        summary=summary,
+        by_direction=by_dir,
+        config=config,
+        balance_speed_kmh=vb,
+        out=out_p,
+        n_evaluations=n_eval,
+        n_computed=n_computed,
+        wall_s=wall_s,
+        files=files,
     )
     if plots:
         from railwind.analysis.plots import cwc_figure
 
-        title = (f"characteristic wind curves: {config.scenario} wind, criterion {config.criterion}\n"
-                 f"irregularities {config.irregularities}, {config.creep} creep, "
-                 f"R = {config.radius_m:g} m, cant {config.cant_rad:g} rad, "
-                 f"preset {config.preset}")  # fmt: skip
+        title = (
+            f"characteristic wind curves: {config.scenario} wind, criterion {config.criterion}\n"
+            f"irregularities {config.irregularities}, {config.creep} creep, "
+            f"R = {config.radius_m:g} m, cant {config.cant_rad:g} rad, "
+            f"preset {config.preset}"
+        )
         files.append(cwc_figure(result, out_p / "figures" / "cwc.png", title=title))
     return result
 
@@ -371,14 +397,22 @@ def _chain_row(c: _Chain, cfg: CWCConfig) -> dict[str, Any]:
     else:
         u = None  # >= u_max, or no verdict ("error")
     return {
-        "speed_kmh": c.speed_kmh, "wind_angle_deg": c.angle_deg, "wind_to": c.wind_to,
-        "seed": c.seed, "u_crit_ms": u,
+        "speed_kmh": c.speed_kmh,
+        "wind_angle_deg": c.angle_deg,
+        "wind_to": c.wind_to,
+        "seed": c.seed,
+        "u_crit_ms": u,
         "u_safe_ms": None if c.status in ("unsafe_without_wind", "error") else c.lo,
         "u_unsafe_ms": None if c.status in ("safe_at_u_max", "error") else c.hi,
-        "status": c.status, "evaluations": c.evals, "value_at_u_safe": c.value_lo,
-        "value_at_u_unsafe": c.value_hi, "criterion": cfg.criterion, "scenario": cfg.scenario,
-        "irregularities": cfg.irregularities, "creep": cfg.creep,
-    }  # fmt: skip
+        "status": c.status,
+        "evaluations": c.evals,
+        "value_at_u_safe": c.value_lo,
+        "value_at_u_unsafe": c.value_hi,
+        "criterion": cfg.criterion,
+        "scenario": cfg.scenario,
+        "irregularities": cfg.irregularities,
+        "creep": cfg.creep,
+    }
 
 
 def _summarize(by_dir):
@@ -389,20 +423,35 @@ def _summarize(by_dir):
     for (v, a), g_all in by_dir.groupby(["speed_kmh", "wind_angle_deg"], sort=False):
         g = g_all[g_all["status"] != "error"]  # chains without a verdict do not vote
         if g.empty:
-            rows.append({"speed_kmh": v, "wind_angle_deg": a, "u_crit_ms": float("nan"),
-                         "worse_wind_to": 0, "worse_seed": -1, "status": "error",
-                         "u_crit_mean_over_seeds_ms": float("nan")})  # fmt: skip
+            rows.append(
+                {
+                    "speed_kmh": v,
+                    "wind_angle_deg": a,
+                    "u_crit_ms": float("nan"),
+                    "worse_wind_to": 0,
+                    "worse_seed": -1,
+                    "status": "error",
+                    "u_crit_mean_over_seeds_ms": float("nan"),
+                }
+            )
             continue
         u = g["u_crit_ms"].to_numpy(float)
         # NaN means "safe at u_max": worse than nothing only if every chain is NaN
         i = int(np.nanargmin(u)) if np.isfinite(u).any() else 0
         worst = g.iloc[i]
-        rows.append({
-            "speed_kmh": v, "wind_angle_deg": a, "u_crit_ms": worst["u_crit_ms"],
-            "worse_wind_to": int(worst["wind_to"]), "worse_seed": int(worst["seed"]),
-            "status": worst["status"],
-            "u_crit_mean_over_seeds_ms": float(np.nanmean(
-                g.groupby("seed")["u_crit_ms"].min().to_numpy(float))) if np.isfinite(u).any()
-            else float("nan"),
-        })  # fmt: skip
+        rows.append(
+            {
+                "speed_kmh": v,
+                "wind_angle_deg": a,
+                "u_crit_ms": worst["u_crit_ms"],
+                "worse_wind_to": int(worst["wind_to"]),
+                "worse_seed": int(worst["seed"]),
+                "status": worst["status"],
+                "u_crit_mean_over_seeds_ms": float(
+                    np.nanmean(g.groupby("seed")["u_crit_ms"].min().to_numpy(float))
+                )
+                if np.isfinite(u).any()
+                else float("nan"),
+            }
+        )
     return tidy_frame(rows)

@@ -160,8 +160,9 @@ class DaskEngine(Engine):
 
     name = "dask"
 
-    def __init__(self, address: str | None = None, n_local: int | None = None, *,
-                 processes: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self, address: str | None = None, n_local: int | None = None, *, processes: bool = True
+    ) -> None:
         distributed = _require_distributed()
         self._distributed = distributed
         self._cluster = None
@@ -170,9 +171,12 @@ class DaskEngine(Engine):
             self.name = f"dask {address}"
         else:
             self._cluster = distributed.LocalCluster(
-                n_workers=int(n_local or 1), threads_per_worker=1, processes=processes,
-                dashboard_address=None, silence_logs=logging.ERROR,
-            )  # fmt: skip
+                n_workers=int(n_local or 1),
+                threads_per_worker=1,
+                processes=processes,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
             self.client = distributed.Client(self._cluster)
             self.name = "dask LocalCluster"
         self.workers = max(1, sum(self.client.nthreads().values()))
@@ -241,4 +245,3 @@ def make_engine(
         return DaskEngine(n_local=int(dask_local), processes=dask_processes)
     n = (os.cpu_count() or 1) if workers is None else int(workers)
     return SerialEngine() if n == 1 else LocalEngine(n)
-

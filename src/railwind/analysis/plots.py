@@ -74,8 +74,16 @@ def _curve(sub, index: str):
     return v.index.to_numpy(float), v.to_numpy(float), failed.to_numpy(bool), lift.to_numpy(bool)
 
 
-def _panel(ax, table, index: str, *, irregular: bool, creeps: tuple[str, ...],
-           angles: tuple[float, ...] | None, title: str) -> None:  # fmt: skip
+def _panel(
+    ax,
+    table,
+    index: str,
+    *,
+    irregular: bool,
+    creeps: tuple[str, ...],
+    angles: tuple[float, ...] | None,
+    title: str,
+) -> None:
     irr = table["irregularities"]
     sub = table[(irr != "none") if irregular else (irr == "none")]
     if irregular and len(sub):
@@ -98,11 +106,18 @@ def _panel(ax, table, index: str, *, irregular: bool, creeps: tuple[str, ...],
             curves.append((angle, creep, x, y, failed, lift, i))
     top = _ytop(values)
     for angle, creep, x, y, failed, lift, i in curves:
-        label = ("no wind" if angle == 0 else f"{angle:g}°") + (
-            f", {creep}" if len(creeps) > 1 else "")
+        label = ("no wind" if angle == 0 else f"{angle:g}°") + (f", {creep}" if len(creeps) > 1 else "")
         yc = np.minimum(y, top * 0.995)
-        ax.plot(x, yc, CREEP_STYLES.get(creep, "-"), color=_color(angle, i), marker="o", ms=3.5,
-                lw=1.6, label=label)  # fmt: skip
+        ax.plot(
+            x,
+            yc,
+            CREEP_STYLES.get(creep, "-"),
+            color=_color(angle, i),
+            marker="o",
+            ms=3.5,
+            lw=1.6,
+            label=label,
+        )
         if failed.any():
             ax.plot(x[failed], yc[failed], "x", color=_color(angle, i), ms=8, mew=2)
         if lift.any():
@@ -124,13 +139,28 @@ PANELS = {
     "fig11b": ("Fig. 11(b) offload, irregularities", "max_offload_factor", True, ("nonlinear",), None),
     "fig12a": ("Fig. 12(a) D, no irregularities", "max_overturn_factor", False, ("nonlinear",), None),
     "fig12b": ("Fig. 12(b) D, irregularities", "max_overturn_factor", True, ("nonlinear",), None),
-    "fig13": ("Fig. 13 Q/P, linear vs nonlinear creep", "max_derailment_quotient", False,
-              ("linear", "nonlinear"), (30.0, 60.0)),
-    "fig14": ("Fig. 14 offload, linear vs nonlinear creep", "max_offload_factor", False,
-              ("linear", "nonlinear"), (30.0, 60.0)),
-}  # fmt: skip
-FIGURES = {"fig10": ("fig10a", "fig10b"), "fig11": ("fig11a", "fig11b"),
-           "fig12": ("fig12a", "fig12b"), "fig13": ("fig13",), "fig14": ("fig14",)}  # fmt: skip
+    "fig13": (
+        "Fig. 13 Q/P, linear vs nonlinear creep",
+        "max_derailment_quotient",
+        False,
+        ("linear", "nonlinear"),
+        (30.0, 60.0),
+    ),
+    "fig14": (
+        "Fig. 14 offload, linear vs nonlinear creep",
+        "max_offload_factor",
+        False,
+        ("linear", "nonlinear"),
+        (30.0, 60.0),
+    ),
+}
+FIGURES = {
+    "fig10": ("fig10a", "fig10b"),
+    "fig11": ("fig11a", "fig11b"),
+    "fig12": ("fig12a", "fig12b"),
+    "fig13": ("fig13",),
+    "fig14": ("fig14",),
+}
 
 
 def _available_creeps(table, wanted: tuple[str, ...]) -> tuple[str, ...]:
@@ -156,8 +186,9 @@ def paper_figures(table, out_dir: str | os.PathLike, *, dpi: int = 110) -> list[
     out.mkdir(parents=True, exist_ok=True)
     windy = table[table["wind_speed_ms"] > 0]
     calm = table[table["wind_speed_ms"] == 0]
-    combos = sorted({(float(u), int(w)) for u, w in zip(windy["wind_speed_ms"], windy["wind_to"],
-                                                       strict=True)})  # fmt: skip
+    combos = sorted(
+        {(float(u), int(w)) for u, w in zip(windy["wind_speed_ms"], windy["wind_to"], strict=True)}
+    )
     if not combos:
         combos = [(math.nan, 1)]
     files: list[Path] = []
@@ -168,13 +199,21 @@ def paper_figures(table, out_dir: str | os.PathLike, *, dpi: int = 110) -> list[
         sub = pd.concat([calm, windy[(windy["wind_speed_ms"] == U) & (windy["wind_to"] == wt)]])
         suffix = "" if len(combos) == 1 else f"_U{U:g}_to{wt:+d}"
         note = (f"U = {U:g} m/s, wind_to = {wt:+d}" if not math.isnan(U) else "no wind") + (
-            f", max over {nseeds} seeds" if nseeds > 1 else "")
+            f", max over {nseeds} seeds" if nseeds > 1 else ""
+        )
         for stem, panels in FIGURES.items():
             fig, axes = _figure(1, len(panels))
             for ax, key in zip(axes[0], panels, strict=True):
                 title, index, irregular, creeps, angles = PANELS[key]
-                _panel(ax, sub, index, irregular=irregular, creeps=_available_creeps(sub, creeps),
-                       angles=angles, title=title)  # fmt: skip
+                _panel(
+                    ax,
+                    sub,
+                    index,
+                    irregular=irregular,
+                    creeps=_available_creeps(sub, creeps),
+                    angles=angles,
+                    title=title,
+                )
             fig.suptitle(f"railwind sweep: {note}", fontsize=10)
             path = out / f"{stem}{suffix}.png"
             fig.savefig(path, dpi=dpi)
@@ -182,10 +221,20 @@ def paper_figures(table, out_dir: str | os.PathLike, *, dpi: int = 110) -> list[
         fig, axes = _figure(2, 4, w=4.6, h=3.6)
         for ax, key in zip(axes.ravel(), PANELS, strict=True):
             title, index, irregular, creeps, angles = PANELS[key]
-            _panel(ax, sub, index, irregular=irregular, creeps=_available_creeps(sub, creeps),
-                   angles=angles, title=title)  # fmt: skip
-        fig.suptitle(f"railwind: the paper's Figures 10-14 side by side ({note}; "
-                     "x = overturned/derailed, o = wheel lift)", fontsize=11)  # fmt: skip
+            _panel(
+                ax,
+                sub,
+                index,
+                irregular=irregular,
+                creeps=_available_creeps(sub, creeps),
+                angles=angles,
+                title=title,
+            )
+        fig.suptitle(
+            f"railwind: the paper's Figures 10-14 side by side ({note}; "
+            "x = overturned/derailed, o = wheel lift)",
+            fontsize=11,
+        )
         path = out / f"paper_figures{suffix}.png"
         fig.savefig(path, dpi=dpi)
         files.append(path)
@@ -203,19 +252,34 @@ def cwc_figure(curves, path: str | os.PathLike, *, title: str, dpi: int = 110) -
     for i, (angle, g) in enumerate(curves.summary.groupby("wind_angle_deg", sort=True)):
         col = _color(angle, i + 1)
         g = g.sort_values("speed_kmh")
-        ax.plot(g["speed_kmh"], g["u_crit_ms"], "-o", color=col, ms=4, lw=2,
-                label=f"{angle:g}° (worse direction)")  # fmt: skip
+        ax.plot(
+            g["speed_kmh"], g["u_crit_ms"], "-o", color=col, ms=4, lw=2, label=f"{angle:g}° (worse direction)"
+        )
         d = curves.by_direction
         for wt, ls in ((1, "--"), (-1, ":")):
             h = d[(d["wind_angle_deg"] == angle) & (d["wind_to"] == wt)]
             if len(h):
                 h = h.groupby("speed_kmh", sort=True)["u_crit_ms"].min()
-                ax.plot(h.index, h.to_numpy(), ls, color=col, lw=1, alpha=0.8,
-                        label=f"{angle:g}°, wind_to {wt:+d}")  # fmt: skip
+                ax.plot(
+                    h.index,
+                    h.to_numpy(),
+                    ls,
+                    color=col,
+                    lw=1,
+                    alpha=0.8,
+                    label=f"{angle:g}°, wind_to {wt:+d}",
+                )
     if curves.balance_speed_kmh is not None and math.isfinite(curves.balance_speed_kmh):
         ax.axvline(curves.balance_speed_kmh, color="grey", lw=1, ls="-.")
-        ax.annotate("balance speed", (curves.balance_speed_kmh, ax.get_ylim()[1]), rotation=90,
-                    va="top", ha="right", fontsize=8, color="grey")  # fmt: skip
+        ax.annotate(
+            "balance speed",
+            (curves.balance_speed_kmh, ax.get_ylim()[1]),
+            rotation=90,
+            va="top",
+            ha="right",
+            fontsize=8,
+            color="grey",
+        )
     ax.set_xlabel("vehicle speed [km/h]")
     ax.set_ylabel("critical mean wind speed [m/s]")
     ax.set_title(title, fontsize=10)

@@ -30,8 +30,16 @@ class Progress:
         Minimum time between plain lines [s].
     """
 
-    def __init__(self, total: int, done: int = 0, *, desc: str = "cases", enabled: bool = True,
-                 stream: TextIO | None = None, interval_s: float = 5.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        total: int,
+        done: int = 0,
+        *,
+        desc: str = "cases",
+        enabled: bool = True,
+        stream: TextIO | None = None,
+        interval_s: float = 5.0,
+    ) -> None:
         self.total, self.done, self.desc = int(total), int(done), desc
         self.start_done = self.done
         self.stream = stream if stream is not None else sys.stderr
@@ -43,8 +51,15 @@ class Progress:
         if enabled and getattr(self.stream, "isatty", lambda: False)():
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total, initial=self.done, desc=desc, unit="case",
-                             file=self.stream, smoothing=0.1, dynamic_ncols=True)  # fmt: skip
+            self._bar = tqdm(
+                total=self.total,
+                initial=self.done,
+                desc=desc,
+                unit="case",
+                file=self.stream,
+                smoothing=0.1,
+                dynamic_ncols=True,
+            )
         elif enabled and self.done:
             self._line(f"{self.done} of {self.total} already done, resuming")
 

@@ -141,10 +141,21 @@ class RiskConfig(SimOptions):
         out = []
         for i, seed in enumerate(sample_seeds(self.base_seed, self.n_samples)):
             for wt in self.wind_to:
-                out.append((i, Case(speed_kmh=self.speed_kmh, wind_angle_deg=self.wind_angle_deg,
-                                    wind_speed_ms=self.wind_speed_ms,
-                                    irregularities=self.irregularities, creep=self.creep,
-                                    seed=seed, wind_to=wt, **opts).canonical()))  # fmt: skip
+                out.append(
+                    (
+                        i,
+                        Case(
+                            speed_kmh=self.speed_kmh,
+                            wind_angle_deg=self.wind_angle_deg,
+                            wind_speed_ms=self.wind_speed_ms,
+                            irregularities=self.irregularities,
+                            creep=self.creep,
+                            seed=seed,
+                            wind_to=wt,
+                            **opts,
+                        ).canonical(),
+                    )
+                )
         return out
 
 
@@ -249,8 +260,14 @@ def run_risk(
     atomic_write_frame(convergence, out_p / "risk_convergence.csv")
     files.append(out_p / "risk_convergence.csv")
     result = RiskResult(
-        samples=samples, estimates=estimates, convergence=convergence, config=config, out=out_p,
-        n_computed=len(uniq) - n_skip, wall_s=time.perf_counter() - t0, files=files,
+        samples=samples,
+        estimates=estimates,
+        convergence=convergence,
+        config=config,
+        out=out_p,
+        n_computed=len(uniq) - n_skip,
+        wall_s=time.perf_counter() - t0,
+        files=files,
     )
     if plots:
         files.append(_risk_figure(config, convergence, out_p))
@@ -287,8 +304,15 @@ def _estimate(quantity: str, label: str, hits: np.ndarray, wind_to: int, errors:
     k, n = int(hits.sum()), hits.size
     lo, hi = wilson_interval(k, n)
     return {
-        "quantity": quantity, "wind_to": label, "k": k, "n": n, "p": k / n, "lo": lo, "hi": hi,
-        "worse_wind_to": wind_to, "errors": errors,
+        "quantity": quantity,
+        "wind_to": label,
+        "k": k,
+        "n": n,
+        "p": k / n,
+        "lo": lo,
+        "hi": hi,
+        "worse_wind_to": wind_to,
+        "errors": errors,
     }
 
 

@@ -82,10 +82,14 @@ def execute(
     order = sorted(todo, key=lambda k: -todo[k].estimated_steps)
     extra = external_limit_sets()
     items = [
-        (todo[k], None if rrd_dir is None else str(Path(rrd_dir) / f"{todo[k].label()}.rrd"),
-         rrd_unsafe_only, extra)
+        (
+            todo[k],
+            None if rrd_dir is None else str(Path(rrd_dir) / f"{todo[k].label()}.rrd"),
+            rrd_unsafe_only,
+            extra,
+        )
         for k in order
-    ]  # fmt: skip
+    ]
     unstored: dict[str, dict[str, Any]] = {}
     if items:
         try:
@@ -110,10 +114,11 @@ def execute(
         except (ParameterError, CaseFailed, KeyboardInterrupt, MemoryError):
             raise
         except Exception as exc:
-            raise CaseFailed(f"a case failed ({type(exc).__name__}: {exc}); finished cases are "
-                             f"kept in {store.root} and a re-run resumes") from exc  # fmt: skip
+            raise CaseFailed(
+                f"a case failed ({type(exc).__name__}: {exc}); finished cases are "
+                f"kept in {store.root} and a re-run resumes"
+            ) from exc
     return [unstored[k] if k in unstored else store.get(k) for k in keys]
-
 
 
 @contextmanager

@@ -85,8 +85,12 @@ class ResultStore:
         """Store a record from :func:`railwind.analysis.run_case` (atomically), then log it."""
         key = record["key"]
         atomic_write_json(self.path(key), record)
-        line = {"key": key, "stored_at": time.time(), "writer_pid": os.getpid(),
-                "elapsed_s": record.get("meta", {}).get("elapsed_s")}  # fmt: skip
+        line = {
+            "key": key,
+            "stored_at": time.time(),
+            "writer_pid": os.getpid(),
+            "elapsed_s": record.get("meta", {}).get("elapsed_s"),
+        }
         with open(self.log_path, "a", encoding="utf-8") as f:
             f.write(json.dumps(line) + "\n")
 

@@ -135,6 +135,14 @@ def run_sweep(
         from railwind.analysis.plots import paper_figures
 
         files += paper_figures(table, out / "figures")
-    return SweepResult(table=table, summary=summary, out=out, n_cases=len(cases),
-                       n_computed=len(cases) - n_skip, n_skipped=n_skip,
-                       wall_s=time.perf_counter() - t0, engine=engine_name, files=files)  # fmt: skip
+    return SweepResult(
+        table=table,
+        summary=summary,
+        out=out,
+        n_cases=len(cases),
+        n_computed=len(cases) - n_skip,
+        n_skipped=n_skip,
+        wall_s=time.perf_counter() - t0,
+        engine=engine_name,
+        files=files,
+    )

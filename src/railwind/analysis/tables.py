@@ -11,9 +11,25 @@ from railwind._io import atomic_write_bytes, atomic_write_frame
 
 #: Name endings of numeric columns: an all-None column with such a name is float NaN, not object,
 #: so the schema of a table does not depend on whether some event (a wheel lift) happened.
-NUMERIC_ENDINGS = ("_s", "_ms", "_kmh", "_m", "_mm", "_deg", "_rad", "_value", "_margin",
-                   "_fraction", "_factor", "_quotient", "_instant", "_bogie", "_vehicle",
-                   "_signed", "_kN")  # fmt: skip
+NUMERIC_ENDINGS = (
+    "_s",
+    "_ms",
+    "_kmh",
+    "_m",
+    "_mm",
+    "_deg",
+    "_rad",
+    "_value",
+    "_margin",
+    "_fraction",
+    "_factor",
+    "_quotient",
+    "_instant",
+    "_bogie",
+    "_vehicle",
+    "_signed",
+    "_kN",
+)
 
 
 def tidy_frame(rows: list[dict[str, Any]], columns: list[str] | None = None):
@@ -46,10 +62,14 @@ def tidy_frame(rows: list[dict[str, Any]], columns: list[str] | None = None):
         vals = [r.get(c) for r in rows]
         present = [v for v in vals if v is not None]
         if present and all(isinstance(v, bool) for v in present):
-            data[c] = (np.array(vals, dtype=bool) if len(present) == len(vals)
-                       else pd.array(vals, dtype="boolean"))  # fmt: skip
-        elif present and all(isinstance(v, int) and not isinstance(v, bool) for v in present) \
-                and len(present) == len(vals):  # fmt: skip
+            data[c] = (
+                np.array(vals, dtype=bool) if len(present) == len(vals) else pd.array(vals, dtype="boolean")
+            )
+        elif (
+            present
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in present)
+            and len(present) == len(vals)
+        ):
             data[c] = np.array(vals, dtype=np.int64)
         elif present and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
             data[c] = np.array([math.nan if v is None else float(v) for v in vals], dtype=np.float64)
@@ -119,33 +139,44 @@ def sweep_summary(table, limit_set: str = "paper", keys: list[str] | None = None
     for vals, g in table.groupby(keys, sort=False, dropna=False):
         err = (g["outcome"] == "error").to_numpy()
         fails = g.loc[~g[passed].astype(bool).to_numpy() & ~err, "speed_kmh"]
-        out.append({
-            **dict(zip(keys, vals, strict=True)),
-            "cases": len(g),
-            "passed": int(g[passed].astype(bool).sum()),
-            "errors": int(err.sum()),
-            "max_qp": g["max_derailment_quotient"].max(),
-            "max_offload": g["max_offload_factor"].max(),
-            "settled_offload": _max_of(g, "settled_offload_factor"),
-            "max_D": g["max_overturn_factor"].max(),
-            "settled_D": _max_of(g, "settled_overturn_factor"),
-            "first_unsafe_kmh": float(fails.min()) if len(fails) else math.nan,
-        })  # fmt: skip
+        out.append(
+            {
+                **dict(zip(keys, vals, strict=True)),
+                "cases": len(g),
+                "passed": int(g[passed].astype(bool).sum()),
+                "errors": int(err.sum()),
+                "max_qp": g["max_derailment_quotient"].max(),
+                "max_offload": g["max_offload_factor"].max(),
+                "settled_offload": _max_of(g, "settled_offload_factor"),
+                "max_D": g["max_overturn_factor"].max(),
+                "settled_D": _max_of(g, "settled_overturn_factor"),
+                "first_unsafe_kmh": float(fails.min()) if len(fails) else math.nan,
+            }
+        )
     return pd.DataFrame(out)
 
 
 SUMMARY_HEADERS = {
-    "irregularities": "irregularities", "creep": "creep", "wind_speed_ms": "U [m/s]",
-    "wind_to": "wind_to", "wind_angle_deg": "angle [deg]", "cases": "cases", "passed": "passed",
+    "irregularities": "irregularities",
+    "creep": "creep",
+    "wind_speed_ms": "U [m/s]",
+    "wind_to": "wind_to",
+    "wind_angle_deg": "angle [deg]",
+    "cases": "cases",
+    "passed": "passed",
     "errors": "errors",
-    "max_qp": "max Q/P", "max_offload": "max dP/Ps", "settled_offload": "settled dP/Ps",
-    "max_D": "max D", "settled_D": "settled D",
+    "max_qp": "max Q/P",
+    "max_offload": "max dP/Ps",
+    "settled_offload": "settled dP/Ps",
+    "max_D": "max D",
+    "settled_D": "settled D",
     "first_unsafe_kmh": "first unsafe [km/h]",
-}  # fmt: skip
+}
 
 
-def print_frame(frame, title: str, console=None, float_fmt: str = "{:.3f}",
-                headers: dict[str, str] | None = None) -> None:  # fmt: skip
+def print_frame(
+    frame, title: str, console=None, float_fmt: str = "{:.3f}", headers: dict[str, str] | None = None
+) -> None:
     """Print a small DataFrame as a rich table (``headers`` renames columns)."""
     import sys
 

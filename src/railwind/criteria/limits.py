@@ -232,8 +232,7 @@ def adopt_limit_sets(sets: tuple[LimitSet, ...]) -> None:
             register_limit_set(ls)
         elif have != ls:
             raise ParameterError(
-                f"limit set {ls.name!r} is registered differently in this process than in the "
-                "driving process"
+                f"limit set {ls.name!r} is registered differently in this process than in the driving process"
             )
 
 

@@ -186,8 +186,20 @@ class IndexStream:
         """Feed the samples ``wheel[first:]`` of a (n, rows, 8) array whose rows ``W_P`` and
         ``W_Q`` are P and Q (``Chunk.wheel`` layout); return the N_OUT step maxima (a view of
         a buffer that the next call overwrites)."""
-        chunk_indices(wheel, first, W_P, W_Q, self.P_s_N, _SIGN, MIN_LOAD_FRACTION, self.ring,
-                      self.ring_valid, self.state, self.need, self.out)  # fmt: skip
+        chunk_indices(
+            wheel,
+            first,
+            W_P,
+            W_Q,
+            self.P_s_N,
+            _SIGN,
+            MIN_LOAD_FRACTION,
+            self.ring,
+            self.ring_valid,
+            self.state,
+            self.need,
+            self.out,
+        )
         return self.out
 
     def update_pq(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:

@@ -184,8 +184,7 @@ class GustGame:
     N_EXTRA = 3
 
     def __init__(self, config: dict[str, Any]) -> None:
-        self.config = resolve_config(GAME_FIELDS, {k: v for k, v in config.items()
-                                                   if k in GAME_FIELDS})  # fmt: skip
+        self.config = resolve_config(GAME_FIELDS, {k: v for k, v in config.items() if k in GAME_FIELDS})
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.reset()
 
@@ -203,10 +202,13 @@ class GustGame:
     def observation(self, inner_obs: np.ndarray) -> np.ndarray:
         c = self.config
         budget = c["gust_budget_ms_s"]
-        extra = [self.budget_left / budget if budget > 0 else 0.0,
-                 self.gust_ms / c["gust_max_ms"] if c["gust_max_ms"] > 0 else 0.0,
-                 self.offset_rad / math.radians(c["gust_direction_max_deg"])
-                 if c["gust_direction_max_deg"] > 0 else 0.0]  # fmt: skip
+        extra = [
+            self.budget_left / budget if budget > 0 else 0.0,
+            self.gust_ms / c["gust_max_ms"] if c["gust_max_ms"] > 0 else 0.0,
+            self.offset_rad / math.radians(c["gust_direction_max_deg"])
+            if c["gust_direction_max_deg"] > 0
+            else 0.0,
+        ]
         return np.concatenate([inner_obs, np.asarray(extra, dtype=np.float32)])
 
     def apply(self, action: Any, env: SpeedAdvisoryEnv) -> dict[str, Any]:
@@ -251,12 +253,10 @@ class GustGame:
         """Named adversary reward terms for the train's step ``info``."""
         growth = 0.0
         if info["outcome"] != "diverged":
-            w = max(info["derailment_quotient"], info["offload_factor"],
-                    info["overturn_factor"]) / limit  # fmt: skip
+            w = max(info["derailment_quotient"], info["offload_factor"], info["overturn_factor"]) / limit
             if w > self.worst:
                 growth, self.worst = w - self.worst, w
-        bonus = self.config["reward_outcome_bonus"] if (
-            terminated and info["outcome"] in _HARMFUL) else 0.0  # fmt: skip
+        bonus = self.config["reward_outcome_bonus"] if (terminated and info["outcome"] in _HARMFUL) else 0.0
         return {"reward_index_growth": growth, "reward_outcome": bonus}
 
 
@@ -269,9 +269,15 @@ def _sum_terms(terms: dict[str, float]) -> float:
 
 def _reset_info(info: dict[str, Any], game: GustGame) -> dict[str, Any]:
     """Reset info with the step keys too (zero), so every info dict has the same keys."""
-    return {**info, "gust_ms": 0.0, "gust_offset_deg": 0.0,
-            "gust_budget_left_ms_s": game.budget_left, "gust_action_clipped": False,
-            **dict.fromkeys(ADVERSARY_REWARD_TERMS, 0.0), "train_reward": 0.0}  # fmt: skip
+    return {
+        **info,
+        "gust_ms": 0.0,
+        "gust_offset_deg": 0.0,
+        "gust_budget_left_ms_s": game.budget_left,
+        "gust_action_clipped": False,
+        **dict.fromkeys(ADVERSARY_REWARD_TERMS, 0.0),
+        "train_reward": 0.0,
+    }
 
 
 def _train_policy_from_config(cfg: dict[str, Any]) -> ConstantSpeedPolicy:
@@ -362,8 +368,11 @@ class AdversarialWindEnv(gym.Env):
             merged["train_policy"] = policy_cfg
         self.config = resolve_config(ENV_FIELDS, merged)
         c = self.config
-        inner = {"initial_speed_kmh": c["train_speed_kmh"]} if (
-            c["train_policy"] == "constant_speed" and self._policy is None) else {}  # fmt: skip
+        inner = (
+            {"initial_speed_kmh": c["train_speed_kmh"]}
+            if (c["train_policy"] == "constant_speed" and self._policy is None)
+            else {}
+        )
         inner.update(c["speed_advisory"])
         self.train_env = SpeedAdvisoryEnv(inner, render_mode=render_mode)
         if self._policy is None:
@@ -378,8 +387,9 @@ class AdversarialWindEnv(gym.Env):
     @classmethod
     def default_config(cls) -> dict[str, Any]:
         """The default configuration (a new dict)."""
-        return {k: (dict(f.default) if isinstance(f.default, dict) else f.default)
-                for k, f in ENV_FIELDS.items()}  # fmt: skip
+        return {
+            k: (dict(f.default) if isinstance(f.default, dict) else f.default) for k, f in ENV_FIELDS.items()
+        }
 
     @property
     def dt(self) -> float:
@@ -393,8 +403,7 @@ class AdversarialWindEnv(gym.Env):
         inner_seed = int(self.np_random.integers(0, 2**63 - 1))
         obs, info = self.train_env.reset(seed=inner_seed, options=options)
         lim = self.train_env.config["cost_limit"]
-        self.game.reset((info["derailment_quotient"], info["offload_factor"],
-                         info["overturn_factor"]), lim)  # fmt: skip
+        self.game.reset((info["derailment_quotient"], info["offload_factor"], info["overturn_factor"]), lim)
         self._inner_obs = obs
         return self.game.observation(obs), _reset_info(info, self.game)
 
@@ -448,8 +457,7 @@ class AdversarialWindWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         lim = self.env.unwrapped.config["cost_limit"]
-        self.game.reset((info["derailment_quotient"], info["offload_factor"],
-                         info["overturn_factor"]), lim)  # fmt: skip
+        self.game.reset((info["derailment_quotient"], info["offload_factor"], info["overturn_factor"]), lim)
         self._inner_obs = obs
         return self.game.observation(obs), _reset_info(info, self.game)
 
@@ -480,8 +488,9 @@ class ProtagonistWrapper(gym.Wrapper):
         :class:`GustGame` keys.
     """
 
-    def __init__(self, env: gym.Env, adversary_policy: Any = None,
-                 config: dict[str, Any] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self, env: gym.Env, adversary_policy: Any = None, config: dict[str, Any] | None = None
+    ) -> None:
         super().__init__(env)
         if not isinstance(env.unwrapped, SpeedAdvisoryEnv):
             raise TypeError("ProtagonistWrapper needs a SpeedAdvisory environment")
@@ -501,8 +510,7 @@ class ProtagonistWrapper(gym.Wrapper):
         gust_info: dict[str, Any] = {}
         if self._adversary is not None:
             adv_obs = self.game.observation(self._obs)
-            gust_info = self.game.apply(self._adversary(adv_obs, self.env.unwrapped),
-                                        self.env.unwrapped)  # fmt: skip
+            gust_info = self.game.apply(self._adversary(adv_obs, self.env.unwrapped), self.env.unwrapped)
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._obs = None if (terminated or truncated) else obs
         return obs, reward, terminated, truncated, {**info, **gust_info}

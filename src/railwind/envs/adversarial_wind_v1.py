@@ -104,7 +104,6 @@ def route_features(route) -> dict[str, float]:
     return out
 
 
-
 def _drive(env: SpeedAdvisoryEnv, policy: Any, obs: Any) -> tuple[float, dict[str, Any]]:
     """Run ``env`` under ``policy`` from observation ``obs`` to the episode's end; return the
     worst index of the episode (steps that diverged do not count) and the last info."""
@@ -112,10 +111,10 @@ def _drive(env: SpeedAdvisoryEnv, policy: Any, obs: Any) -> tuple[float, dict[st
     while not done:
         obs, _, term, trunc, info = env.step(policy(obs, env))
         if info["outcome"] != "diverged":
-            worst = max(worst, info["derailment_quotient"], info["offload_factor"],
-                        info["overturn_factor"])  # fmt: skip
+            worst = max(worst, info["derailment_quotient"], info["offload_factor"], info["overturn_factor"])
         done = term or trunc
     return float(worst), info
+
 
 class _GustedWind:
     """The episode wind plus the planned gusts (horizontal vector sum, as v0's step gust).

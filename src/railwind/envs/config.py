@@ -107,11 +107,7 @@ def resolve_config(
 
 
 def _float(name: str, value: Any) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        and not hasattr(value, "__float__")
-    ):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
         raise ParameterError(f"{name} must be a number, got {value!r}")
     try:
         v = float(value)
@@ -141,9 +137,7 @@ def number(
             hi = "inf" if high is None else f"{high:g}"
             br = ("[" if low_inclusive else "(", "]" if high_inclusive else ")")
             u = f" {unit}" if unit else ""
-            raise ParameterError(
-                f"{name}={value!r} is outside the allowed range {br[0]}{lo}, {hi}{br[1]}{u}"
-            )
+            raise ParameterError(f"{name}={value!r} is outside the allowed range {br[0]}{lo}, {hi}{br[1]}{u}")
         return v
 
     return check
@@ -218,9 +212,7 @@ def number_or_range(low: float, high: float, *, unit: str = "") -> Check:
     def check(name: str, value: Any) -> float | tuple[float, float]:
         if isinstance(value, (list, tuple)):
             if len(value) != 2:
-                raise ParameterError(
-                    f"{name} must be a number or a [low, high] pair, got {value!r}"
-                )
+                raise ParameterError(f"{name} must be a number or a [low, high] pair, got {value!r}")
             lo, hi = scalar(f"{name}[0]", value[0]), scalar(f"{name}[1]", value[1])
             if lo > hi:
                 raise ParameterError(f"{name}={value!r}: the low end exceeds the high end")
@@ -241,9 +233,7 @@ def number_list(
             raise ParameterError(f"{name} must be a list of numbers, got {value!r}")
         items = tuple(scalar(f"{name}[{i}]", v) for i, v in enumerate(value))
         if not min_len <= len(items) <= max_len:
-            raise ParameterError(
-                f"{name} must have {min_len} to {max_len} entries, got {len(items)}"
-            )
+            raise ParameterError(f"{name} must have {min_len} to {max_len} entries, got {len(items)}")
         if increasing and any(b <= a for a, b in zip(items, items[1:], strict=False)):
             raise ParameterError(f"{name}={value!r} must be strictly increasing")
         return items

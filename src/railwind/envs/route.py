@@ -123,25 +123,16 @@ class Segment:
 
     def __post_init__(self) -> None:
         check_choice("segment type", self.kind, SEGMENT_TYPES)
-        object.__setattr__(
-            self, "length_m", check_range("length_m", self.length_m, 0.0, 1e6, unit="m")
-        )
+        object.__setattr__(self, "length_m", check_range("length_m", self.length_m, 0.0, 1e6, unit="m"))
         check_choice("direction", self.direction, DIRECTIONS)
         if self.kind == "curve":
             r = self.radius_m
-            if (
-                isinstance(r, bool)
-                or not isinstance(r, (int, float))
-                or not (MIN_RADIUS_M <= r < math.inf)
-            ):
+            if isinstance(r, bool) or not isinstance(r, (int, float)) or not (MIN_RADIUS_M <= r < math.inf):
                 raise ParameterError(
-                    f"radius_m={r!r} of a curve is outside the allowed range "
-                    f"[{MIN_RADIUS_M:g}, inf) m"
+                    f"radius_m={r!r} of a curve is outside the allowed range [{MIN_RADIUS_M:g}, inf) m"
                 )
             object.__setattr__(self, "radius_m", float(r))
-            c = check_range(
-                "cant_rad", self.cant_rad, 0.0, MAX_CANT_RAD, low_inclusive=True, unit="rad"
-            )
+            c = check_range("cant_rad", self.cant_rad, 0.0, MAX_CANT_RAD, low_inclusive=True, unit="rad")
             object.__setattr__(self, "cant_rad", c)
         else:
             if self.radius_m != math.inf or self.cant_rad != 0.0:
@@ -150,9 +141,7 @@ class Segment:
                     "curvature and cant from its neighbours)"
                 )
         if self.speed_limit_kmh is not None:
-            v = check_range(
-                "speed_limit_kmh", self.speed_limit_kmh, 0.0, MAX_SPEED_LIMIT_KMH, unit="km/h"
-            )
+            v = check_range("speed_limit_kmh", self.speed_limit_kmh, 0.0, MAX_SPEED_LIMIT_KMH, unit="km/h")
             object.__setattr__(self, "speed_limit_kmh", v)
 
     @property
@@ -215,9 +204,7 @@ class Route:
         object.__setattr__(
             self,
             "line_speed_kmh",
-            check_range(
-                "line_speed_kmh", self.line_speed_kmh, 0.0, MAX_SPEED_LIMIT_KMH, unit="km/h"
-            ),  # fmt: skip
+            check_range("line_speed_kmh", self.line_speed_kmh, 0.0, MAX_SPEED_LIMIT_KMH, unit="km/h"),
         )
         for a, b in zip(segs, segs[1:], strict=False):
             if a.kind == "transition" and b.kind == "transition":
@@ -262,7 +249,7 @@ class Route:
             ("_vlim", vlim),
             ("_sched0", sched),
         ):
-            object.__setattr__(self, name, tuple(val))  # fmt: skip
+            object.__setattr__(self, name, tuple(val))
         object.__setattr__(self, "_length", s)
         object.__setattr__(self, "_end_heading", h)
 
@@ -333,15 +320,15 @@ class Route:
 
     def describe(self) -> str:
         """A one-line-per-segment text summary."""
-        lines = [f"route {self.name!r}: {self.length_m:.0f} m, line speed "
-                 f"{self.line_speed_kmh:g} km/h"]  # fmt: skip
+        lines = [f"route {self.name!r}: {self.length_m:.0f} m, line speed {self.line_speed_kmh:g} km/h"]
         for i, seg in enumerate(self.segments):
             extra = ""
             if seg.kind == "curve":
                 extra = f" R={seg.radius_m:g} m {seg.direction}, cant {seg.cant_rad:g} rad"
             lim = seg.speed_limit_kmh if seg.speed_limit_kmh is not None else self.line_speed_kmh
-            lines.append(f"  {self._start[i]:7.0f} m  {seg.kind:<10} {seg.length_m:6.0f} m"
-                         f"{extra}, limit {lim:g} km/h")  # fmt: skip
+            lines.append(
+                f"  {self._start[i]:7.0f} m  {seg.kind:<10} {seg.length_m:6.0f} m{extra}, limit {lim:g} km/h"
+            )
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
@@ -356,8 +343,12 @@ class Route:
             if seg.name:
                 d["name"] = seg.name
             segs.append(d)
-        return {"name": self.name, "description": self.description,
-                "line_speed_kmh": self.line_speed_kmh, "segments": segs}  # fmt: skip
+        return {
+            "name": self.name,
+            "description": self.description,
+            "line_speed_kmh": self.line_speed_kmh,
+            "segments": segs,
+        }
 
 
 # ------------------------------------------------------------------------------ loading

@@ -65,8 +65,9 @@ def u_crit_bisection(
     def unsafe(wind: float) -> bool:
         nonlocal runs
         runs += 1
-        env.reset(seed=seed, options={"wind_speed_ms": wind, "wind_direction_deg": direction_deg,
-                                      "load": load})  # fmt: skip
+        env.reset(
+            seed=seed, options={"wind_speed_ms": wind, "wind_direction_deg": direction_deg, "load": load}
+        )
         while True:
             _, _, terminated, truncated, info = env.step(action)
             if info["violated"]:
@@ -109,17 +110,26 @@ def v1_cwc_table(
 
     import railwind.envs  # noqa: F401
 
-    env = gym.make("railwind/SpeedAdvisory-v1", **{"level": 0, "terminate_on_violation": True,
-                                                   "anemometer_noise_ms": 0.0, **make_kwargs})  # fmt: skip
+    env = gym.make(
+        "railwind/SpeedAdvisory-v1",
+        **{"level": 0, "terminate_on_violation": True, "anemometer_noise_ms": 0.0, **make_kwargs},
+    )
     speeds = list(env.unwrapped.speed_grid_kmh) if speeds_kmh is None else list(speeds_kmh)
     rows = []
     for load in loads:
         for d in directions_deg:
             for v in speeds:
-                uc, status, n = u_crit_bisection(env, v, d, load, seed=seed, u_max_ms=u_max_ms,
-                                                 tol_ms=tol_ms)  # fmt: skip
-                rows.append({"load": load, "direction_deg": float(d), "speed_kmh": float(v),
-                             "u_crit_ms": uc, "status": status, "episodes": n})  # fmt: skip
+                uc, status, n = u_crit_bisection(env, v, d, load, seed=seed, u_max_ms=u_max_ms, tol_ms=tol_ms)
+                rows.append(
+                    {
+                        "load": load,
+                        "direction_deg": float(d),
+                        "speed_kmh": float(v),
+                        "u_crit_ms": uc,
+                        "status": status,
+                        "episodes": n,
+                    }
+                )
     env.close()
     return pd.DataFrame(rows)
 
@@ -149,8 +159,11 @@ class CWCRule:
 
         if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0.0):
             raise ParameterError(f"margin={margin!r} must be a finite number >= 0")
-        df = pd.read_csv(DEFAULT_CWC_TABLE if table is None else table) if not isinstance(
-            table, pd.DataFrame) else table  # fmt: skip
+        df = (
+            pd.read_csv(DEFAULT_CWC_TABLE if table is None else table)
+            if not isinstance(table, pd.DataFrame)
+            else table
+        )
         self.margin = float(margin)
         self.speeds = np.array(sorted(df["speed_kmh"].unique()), dtype=float)
         self.directions = np.array(sorted(df["direction_deg"].unique()), dtype=float)
@@ -208,8 +221,9 @@ class CWCRulePolicy:
         u = env.unwrapped
         names = u.observation_names
         wind = float(obs[names.index("wind_mean")]) * WIND_SCALE_MS
-        direction = math.degrees(math.atan2(float(obs[names.index("wind_dir_sin")]),
-                                            float(obs[names.index("wind_dir_cos")])))  # fmt: skip
+        direction = math.degrees(
+            math.atan2(float(obs[names.index("wind_dir_sin")]), float(obs[names.index("wind_dir_cos")]))
+        )
         load = "loaded" if obs[names.index("loaded")] > 0.5 else "empty"
         self.posted_kmh = self.rule.restriction_kmh(wind, direction, load)
         if self.posted_kmh is None:

@@ -376,16 +376,13 @@ class SpeedAdvisoryEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": 1.0 / c["control_dt_s"]}
         if c["time_limit_s"] < c["control_dt_s"]:
             raise ParameterError(
-                f"time_limit_s={c['time_limit_s']!r} is shorter than control_dt_s="
-                f"{c['control_dt_s']!r}"
+                f"time_limit_s={c['time_limit_s']!r} is shorter than control_dt_s={c['control_dt_s']!r}"
             )
         self._v_max = c["max_speed_kmh"] / 3.6
         v0 = c["initial_speed_kmh"]
         hi = v0[1] if isinstance(v0, tuple) else v0
         if hi > c["max_speed_kmh"]:
-            raise ParameterError(
-                f"initial_speed_kmh={v0!r} exceeds max_speed_kmh={c['max_speed_kmh']!r}"
-            )
+            raise ParameterError(f"initial_speed_kmh={v0!r} exceeds max_speed_kmh={c['max_speed_kmh']!r}")
         self._a_max = max(c["max_traction_ms2"], c["max_braking_ms2"])
         self.params = preset(c["preset"])
         overrides = {"irregularity_channels": c["irregularity_channels"]}
@@ -416,8 +413,7 @@ class SpeedAdvisoryEnv(gym.Env):
         wheel = getattr(self, "_last_wheel", None)
         if wheel is None:
             return {}
-        return {"P_N": wheel[W_P].copy(), "Q_N": wheel[W_Q].copy(),
-                "aero": self._last_aero.copy()}  # fmt: skip
+        return {"P_N": wheel[W_P].copy(), "Q_N": wheel[W_Q].copy(), "aero": self._last_aero.copy()}
 
     @classmethod
     def default_config(cls) -> dict[str, Any]:
@@ -464,19 +460,39 @@ class SpeedAdvisoryEnv(gym.Env):
         for d in self.config["preview_m"]:
             tag = f"{d:g}"
             names += [f"speed_limit_ahead_{tag}", f"curvature_ahead_{tag}", f"cant_ahead_{tag}"]
-        names += ["route_progress", "time_fraction", "wind_mean", "wind_gust", "wind_dir_cos",
-                  "wind_dir_sin", "derailment_quotient_est", "offload_est", "overturn_est",
-                  "standstill"]  # fmt: skip
+        names += [
+            "route_progress",
+            "time_fraction",
+            "wind_mean",
+            "wind_gust",
+            "wind_dir_cos",
+            "wind_dir_sin",
+            "derailment_quotient_est",
+            "offload_est",
+            "overturn_est",
+            "standstill",
+        ]
         return tuple(names)
 
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lim = (0.0, 400.0 / 3.6 / self._v_max)
-        per = {"speed": (0.0, 1.0), "accel": (-1.0, 1.0), "speed_limit": lim,
-               "curvature": (-10.0, 10.0), "cant": (-2.0, 2.0), "route_progress": (0.0, 1.0),
-               "time_fraction": (0.0, 1.0), "wind_mean": (0.0, 3.0), "wind_gust": (0.0, 3.0),
-               "wind_dir_cos": (-1.0, 1.0), "wind_dir_sin": (-1.0, 1.0),
-               "derailment_quotient_est": (0.0, INDEX_CAP), "offload_est": (-1.0, INDEX_CAP),
-               "overturn_est": (0.0, INDEX_CAP), "standstill": (0.0, 1.0)}  # fmt: skip
+        per = {
+            "speed": (0.0, 1.0),
+            "accel": (-1.0, 1.0),
+            "speed_limit": lim,
+            "curvature": (-10.0, 10.0),
+            "cant": (-2.0, 2.0),
+            "route_progress": (0.0, 1.0),
+            "time_fraction": (0.0, 1.0),
+            "wind_mean": (0.0, 3.0),
+            "wind_gust": (0.0, 3.0),
+            "wind_dir_cos": (-1.0, 1.0),
+            "wind_dir_sin": (-1.0, 1.0),
+            "derailment_quotient_est": (0.0, INDEX_CAP),
+            "offload_est": (-1.0, INDEX_CAP),
+            "overturn_est": (0.0, INDEX_CAP),
+            "standstill": (0.0, 1.0),
+        }
         low, high = [], []
         for n in self.observation_names:
             key = n.split("_ahead_")[0]
@@ -523,8 +539,7 @@ class SpeedAdvisoryEnv(gym.Env):
         return x
 
     def _settle(self, speed: float, kappa: float, cant: float) -> np.ndarray:
-        aux = Simulator(self.params, self.switches, self.config["physics_dt_s"], flat_profile(),
-                        self._aero)  # fmt: skip
+        aux = Simulator(self.params, self.switches, self.config["physics_dt_s"], flat_profile(), self._aero)
         aux.x = aux.equilibrium(speed, 0.0, 0.0)
         n = int(round(SETTLE_S / aux.dt_s))
         chunk = aux.advance(n, speed, kappa, cant, record_every=n)
@@ -556,17 +571,24 @@ class SpeedAdvisoryEnv(gym.Env):
             level = ("low", "high")[int(rng_init.integers(0, 2))]
         v0 = self._draw_or_fixed(c["initial_speed_kmh"], rng_init) / 3.6
         profile = generate_irregularities(
-            level, rng_irr, self.route.length_m + IRREGULARITY_MARGIN_M,
+            level,
+            rng_irr,
+            self.route.length_m + IRREGULARITY_MARGIN_M,
             channels=self.switches.irregularity_channels,
-        )  # fmt: skip
+        )
         self._wind: EpisodeWind = draw_episode_wind(
-            rng_wind, c["time_limit_s"] + 2.0, speed=c["wind_speed_ms"],
-            weibull_scale_ms=c["wind_weibull_scale_ms"], weibull_shape=c["wind_weibull_shape"],
-            speed_max_ms=c["wind_speed_max_ms"], direction_deg=c["wind_direction_deg"],
-            frame=c["wind_direction_frame"], turbulence=c["turbulence"],
+            rng_wind,
+            c["time_limit_s"] + 2.0,
+            speed=c["wind_speed_ms"],
+            weibull_scale_ms=c["wind_weibull_scale_ms"],
+            weibull_shape=c["wind_weibull_shape"],
+            speed_max_ms=c["wind_speed_max_ms"],
+            direction_deg=c["wind_direction_deg"],
+            frame=c["wind_direction_frame"],
+            turbulence=c["turbulence"],
             gust_rate_per_min=c["gust_rate_per_min"],
             gust_peak_factor=_as_range(c["gust_peak_factor"]),
-        )  # fmt: skip
+        )
         self._noise_rng = rng_noise
         self._level = level
         sim = Simulator(self.params, self.switches, c["physics_dt_s"], profile, self._aero)
@@ -605,9 +627,7 @@ class SpeedAdvisoryEnv(gym.Env):
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
-            raise TypeError(
-                f"action must be a number or an array of shape (1,), got {action!r}"
-            ) from None
+            raise TypeError(f"action must be a number or an array of shape (1,), got {action!r}") from None
         if a.size != 1:
             raise ParameterError(
                 f"action must have shape (1,) (one acceleration command), got shape {a.shape}"
@@ -615,16 +635,13 @@ class SpeedAdvisoryEnv(gym.Env):
         v = float(a.reshape(-1)[0])
         if not math.isfinite(v):
             raise ParameterError(
-                f"action={v!r} is not finite; expected a float in [-1, 1] (finite values "
-                "outside are clipped)"
+                f"action={v!r} is not finite; expected a float in [-1, 1] (finite values outside are clipped)"
             )
         return min(1.0, max(-1.0, v)), not -1.0 <= v <= 1.0
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset or self.sim is None:
-            raise gym.error.ResetNeeded(
-                "call reset() before step() (and after an episode has ended)"
-            )
+            raise gym.error.ResetNeeded("call reset() before step() (and after an episode has ended)")
         u, clipped = self._action_value(action)
         s0 = self.sim.s_m
         accel, a_prev, v_run, kappa, cant, status = self._advance_train(u)
@@ -788,17 +805,15 @@ class SpeedAdvisoryEnv(gym.Env):
 
     def _standing_simulator(self) -> Simulator:
         if getattr(self, "_stand_sim", None) is None:
-            aux = Simulator(self.params, self.switches, self.config["physics_dt_s"],
-                            flat_profile(), self._aero)  # fmt: skip
+            aux = Simulator(
+                self.params, self.switches, self.config["physics_dt_s"], flat_profile(), self._aero
+            )
             aux.lock(*[f"{w}.{d}" for w in dofs.WHEELSETS for d in ("y", "psi")])
             self._stand_sim = aux
-            self._wheelset_lateral = [dofs.index(f"{w}.{d}") for w in dofs.WHEELSETS
-                                      for d in ("y", "psi")]  # fmt: skip
+            self._wheelset_lateral = [dofs.index(f"{w}.{d}") for w in dofs.WHEELSETS for d in ("y", "psi")]
         return self._stand_sim
 
-    def _finite_indices(
-        self, idx: np.ndarray | None, *, diverged: bool
-    ) -> tuple[float, float, float, bool]:
+    def _finite_indices(self, idx: np.ndarray | None, *, diverged: bool) -> tuple[float, float, float, bool]:
         """(Q/P, offload, abs D, lifted) of the step, finite: undefined values read INDEX_CAP x
         limit (a diverged step, or every wheel lifted throughout the Q/P window)."""
         cap = INDEX_CAP * self.config["cost_limit"]
@@ -808,8 +823,9 @@ class SpeedAdvisoryEnv(gym.Env):
         qp = idx[I_QP_MA]
         if not math.isfinite(qp):
             # no average yet (the first 0.05 s after the reset): the instantaneous value
-            qp = idx[I_QP_INST] if (math.isfinite(idx[I_QP_INST]) and not lifted) else (
-                cap if lifted else 0.0)  # fmt: skip
+            qp = (
+                idx[I_QP_INST] if (math.isfinite(idx[I_QP_INST]) and not lifted) else (cap if lifted else 0.0)
+            )
         off = idx[I_OFFLOAD] if math.isfinite(idx[I_OFFLOAD]) else cap
         ovt = idx[I_OVERTURN] if math.isfinite(idx[I_OVERTURN]) else cap
         return min(float(qp), cap), min(float(off), cap), min(float(ovt), cap), lifted
@@ -827,8 +843,13 @@ class SpeedAdvisoryEnv(gym.Env):
         s = sim.s_m
         vmax = self._v_max
         kappa, cant, vlim, heading = self.route.at(s)
-        obs = [self._speed / vmax, self._accel / self._a_max, vlim / vmax,
-               kappa / KAPPA_SCALE_1M, cant / CANT_SCALE_RAD]  # fmt: skip
+        obs = [
+            self._speed / vmax,
+            self._accel / self._a_max,
+            vlim / vmax,
+            kappa / KAPPA_SCALE_1M,
+            cant / CANT_SCALE_RAD,
+        ]
         for d in c["preview_m"]:
             k_d, c_d, v_d, _ = self.route.at(s + d)
             obs += [v_d / vmax, k_d / KAPPA_SCALE_1M, c_d / CANT_SCALE_RAD]
@@ -844,9 +865,18 @@ class SpeedAdvisoryEnv(gym.Env):
         est = np.array(self._indices[:3]) / lim
         if c["index_noise_std"] > 0.0:
             est = est + c["index_noise_std"] * self._noise_rng.standard_normal(3)
-        obs += [min(s / self.route.length_m, 1.0), min(sim.t_s / c["time_limit_s"], 1.0),
-                mean_r / WIND_SCALE_MS, gust_r / WIND_SCALE_MS, math.cos(rel), math.sin(rel),
-                est[0], est[1], est[2], 1.0 if self._speed < V_MIN_MS else 0.0]  # fmt: skip
+        obs += [
+            min(s / self.route.length_m, 1.0),
+            min(sim.t_s / c["time_limit_s"], 1.0),
+            mean_r / WIND_SCALE_MS,
+            gust_r / WIND_SCALE_MS,
+            math.cos(rel),
+            math.sin(rel),
+            est[0],
+            est[1],
+            est[2],
+            1.0 if self._speed < V_MIN_MS else 0.0,
+        ]
         out = np.array(obs, dtype=np.float32)
         np.maximum(out, self._obs_low, out=out)
         np.minimum(out, self._obs_high, out=out)
@@ -883,14 +913,17 @@ class SpeedAdvisoryEnv(gym.Env):
             return None
         qp, off, ovt, _ = self._indices
         if self.render_mode == "ansi":
-            return (f"t={self.sim.t_s:7.1f} s  s={self.sim.s_m:7.1f} m  V="
-                    f"{self._speed * 3.6:6.1f} km/h  Q/P={qp:.2f} dP/P={off:.2f} D={ovt:.2f}  "
-                    f"{self._outcome}")  # fmt: skip
+            return (
+                f"t={self.sim.t_s:7.1f} s  s={self.sim.s_m:7.1f} m  V="
+                f"{self._speed * 3.6:6.1f} km/h  Q/P={qp:.2f} dP/P={off:.2f} D={ovt:.2f}  "
+                f"{self._outcome}"
+            )
         return _dashboard(
-            self._speed / self._v_max, self.route.speed_limit_ms(self.sim.s_m) / self._v_max,
+            self._speed / self._v_max,
+            self.route.speed_limit_ms(self.sim.s_m) / self._v_max,
             [v / self.config["cost_limit"] for v in (qp, off, ovt)],
             self._wind.anemometer(self.sim.t_s)[0] / WIND_SCALE_MS,
-        )  # fmt: skip
+        )
 
 
 def _dashboard(speed: float, limit: float, indices: list[float], wind: float) -> np.ndarray:

@@ -126,8 +126,7 @@ class EpisodeWind:
             side = 1 if rel >= 0.0 else -1
             angle = math.degrees(abs(rel))
             # the whole record: the kernel interpolates at t and holds beyond the ends
-            return WindInput(0.0, self.dt_s, self.acting_along, self.acting_vertical, angle), \
-                side, angle  # fmt: skip
+            return WindInput(0.0, self.dt_s, self.acting_along, self.acting_vertical, angle), side, angle
         g0, g1, offset = gust
         k0 = max(0, int(math.floor(t0_s / self.dt_s)))
         k1 = min(self.along_ms.size - 1, int(math.ceil(t1_s / self.dt_s)) + 1)

@@ -145,14 +145,10 @@ class AeroTable:
         ok = np.isfinite(a) & (a >= 0.0) & (a <= 180.0)
         if not np.all(ok):
             bad = a[~ok].ravel()[0]
-            raise ParameterError(
-                f"angle_deg={float(bad)!r} is outside the allowed range [0, 180] deg"
-            )
+            raise ParameterError(f"angle_deg={float(bad)!r} is outside the allowed range [0, 180] deg")
         m = np.where(a > 90.0, 180.0 - a, a)  # spec §14.7: C(theta) = C(180 - theta)
         m = np.clip(m, self.angles_deg[0], self.angles_deg[-1])
-        out = tuple(
-            PchipInterpolator(self.angles_deg, c)(m) for c in (self.c_d, self.c_l, self.c_m)
-        )
+        out = tuple(PchipInterpolator(self.angles_deg, c)(m) for c in (self.c_d, self.c_l, self.c_m))
         if a.ndim == 0:
             return float(out[0]), float(out[1]), float(out[2])
         return out
@@ -161,8 +157,10 @@ class AeroTable:
         """(7, n) float64 table for the njit right-hand side: rows angle [deg], C_D, C_L, C_M and
         their PCHIP node slopes [1/deg] (cubic Hermite data of :meth:`coefficients`)."""
         rows = [self.angles_deg, self.c_d, self.c_l, self.c_m]
-        slopes = [PchipInterpolator(self.angles_deg, c).derivative()(self.angles_deg)
-                  for c in (self.c_d, self.c_l, self.c_m)]  # fmt: skip
+        slopes = [
+            PchipInterpolator(self.angles_deg, c).derivative()(self.angles_deg)
+            for c in (self.c_d, self.c_l, self.c_m)
+        ]
         return np.ascontiguousarray(np.vstack(rows + slopes), dtype=np.float64)
 
     def as_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -188,8 +186,7 @@ def _parse_csv(text: str, origin: str) -> tuple[np.ndarray, str]:
             header = cells
             if sorted(header) != sorted(COLUMNS):
                 raise ParameterError(
-                    f"{origin}: header {','.join(header)!r} must name exactly the columns "
-                    f"{','.join(COLUMNS)}"
+                    f"{origin}: header {','.join(header)!r} must name exactly the columns {','.join(COLUMNS)}"
                 )
             continue
         if len(cells) != len(header):
@@ -341,9 +338,7 @@ def from_en14067(
     ----------
     Spec model.md §7.2 (conversion formula), §7.3 (factors for this car).
     """
-    kd, kl, kmlee, kmfy, kmfz = en14067_factors(
-        H_m, B_m, L_m, h_c_m, a_m, A_ref_m2=A_ref_m2, h_ref_m=h_ref_m
-    )
+    kd, kl, kmlee, kmfy, kmfz = en14067_factors(H_m, B_m, L_m, h_c_m, a_m, A_ref_m2=A_ref_m2, h_ref_m=h_ref_m)
     fy = _coefficient_array("c_fy", c_fy)
     fz = _coefficient_array("c_fz", c_fz, fy.size)
     mx = _coefficient_array("c_mx_lee", c_mx_lee, fy.size)

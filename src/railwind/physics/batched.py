@@ -402,8 +402,9 @@ def _unit_lane(a, v, lower, upper, pa, pb, rows):
         a[ix(R_P + rows[5], v)],
     )
     kappa = a[ix(R_CC + CC_KAPPA, v)]
-    return unit_loads(lower, upper, pa, pb, k, a[ix(R_P + rows[6], v)], kappa,
-                      a[ix(R_P + prm.S_PDELTA, v)] != 0.0)  # fmt: skip
+    return unit_loads(
+        lower, upper, pa, pb, k, a[ix(R_P + rows[6], v)], kappa, a[ix(R_P + prm.S_PDELTA, v)] != 0.0
+    )
 
 
 @njit(**JIT_INLINE)

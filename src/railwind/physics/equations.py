@@ -170,8 +170,14 @@ def aero_hermite(angle_deg, k, tab):
 def aero_params(p, v):
     """The car-body parameters :func:`aero_loads` reads, from column ``v`` of a (N_PARAMS, n)
     parameter array: wind mode, air density, wind_to sign, reference areas of C_D, C_L, C_M."""
-    return (int(p[S_WINDMODE, v]), p[P_RHO, v], p[S_WINDTO, v], p[P_AREF_D, v], p[P_AREF_L, v],
-            p[P_AREF_M, v])  # fmt: skip
+    return (
+        int(p[S_WINDMODE, v]),
+        p[P_RHO, v],
+        p[S_WINDTO, v],
+        p[P_AREF_D, v],
+        p[P_AREF_L, v],
+        p[P_AREF_M, v],
+    )
 
 
 @njit(**JIT)
@@ -197,8 +203,6 @@ def aero_loads(ap, V, wind_along, wind_vert, theta_w, cos_w, sin_w, tab):
             yaw = -yaw
     cd, cl, cm = aero_coefficients(yaw, tab)
     return sgn * q * cd * aref_d, q * cl * aref_l, sgn * q * cm * aref_m, yaw
-
-
 
 
 @njit(**JIT_INLINE)
@@ -252,9 +256,7 @@ def unit_loads(qa, qb, pa, pb, kc, S0, kappa, pdelta):
 
 
 @njit(**JIT_INLINE)
-def _add_unit(
-    gf, x, ia, a_ws, pax, pay, paz, ib, pbx, pby, pbz, kx, ky, kz, cx, cy, cz, S0, kappa, pdelta
-):
+def _add_unit(gf, x, ia, a_ws, pax, pay, paz, ib, pbx, pby, pbz, kx, ky, kz, cx, cy, cz, S0, kappa, pdelta):
     """Add one suspension unit between lower body A (block ``ia``) and upper body B (``ib``)."""
     n = N_DOF
     if a_ws:  # wheelset: no pitch DOF
@@ -271,8 +273,13 @@ def _add_unit(
     fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = unit_loads(
         (ya, za, pha, tha, psa, yad, zad, phad, thad, psad),
         (yb, zb, phb, thb, psb, ybd, zbd, phbd, thbd, psbd),
-        (pax, pay, paz), (pbx, pby, pbz), (kx, ky, kz, cx, cy, cz), S0, kappa, pdelta,
-    )  # fmt: skip
+        (pax, pay, paz),
+        (pbx, pby, pbz),
+        (kx, ky, kz, cx, cy, cz),
+        S0,
+        kappa,
+        pdelta,
+    )
     if a_ws:
         gf[ia + WY] += fy
         gf[ia + WZ] += fz
@@ -407,10 +414,24 @@ def contact_params(p, v):
     (N_PARAMS, n) parameter array, as one tuple: r0, a, lambda, mu, f11, f12, f22, f33, delta0,
     C_H, P_s, K_rz, C_rz, k_f, delta_f, creep-vertical switch, I_wy."""
     return (
-        p[P_R0, v], p[P_A, v], p[P_LAM, v], p[P_MU, v], p[P_F11, v], p[P_F12, v], p[P_F22, v],
-        p[P_F33, v], p[P_DELTA0, v], p[P_CH, v], p[P_PS, v], p[P_KRZ, v], p[P_CRZ, v], p[P_KF, v],
-        p[P_DF, v], p[S_CREEPV, v], p[P_IWY, v],
-    )  # fmt: skip
+        p[P_R0, v],
+        p[P_A, v],
+        p[P_LAM, v],
+        p[P_MU, v],
+        p[P_F11, v],
+        p[P_F12, v],
+        p[P_F22, v],
+        p[P_F33, v],
+        p[P_DELTA0, v],
+        p[P_CH, v],
+        p[P_PS, v],
+        p[P_KRZ, v],
+        p[P_CRZ, v],
+        p[P_KF, v],
+        p[P_DF, v],
+        p[S_CREEPV, v],
+        p[P_IWY, v],
+    )
 
 
 @njit(**JIT_INLINE)
@@ -580,8 +601,28 @@ def rhs(
         Scratch space. ``aero_out`` (5,) receives F_D, F_L, M_ov, wind speed, yaw angle.
     """
     cc = call_constants(p, V, kappa, cant, theta_w)
-    rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slope, wind_t0,
-             wind_dt, wind_along, wind_vert, aero_tab, wheel, work, aero_out)  # fmt: skip
+    rhs_core(
+        t,
+        x,
+        dx,
+        p,
+        minv,
+        cc,
+        s_car0,
+        t0,
+        irr_s0,
+        irr_ds,
+        irr_val,
+        irr_slope,
+        wind_t0,
+        wind_dt,
+        wind_along,
+        wind_vert,
+        aero_tab,
+        wheel,
+        work,
+        aero_out,
+    )
 
 
 @njit(**JIT_INLINE)
@@ -597,13 +638,45 @@ def call_constants(p, V, kappa, cant, theta_w):
     inv_r0 = 1.0 / p[P_R0]
     lam_r0 = p[P_LAM] * inv_r0
     ps_krz = p[P_PS] / p[P_KRZ]
-    return (V, kappa, cant, theta_w, a_nc, g_n, inv_v, inv_r0, lam_r0, ps_krz, math.cos(theta_w),
-            math.sin(theta_w))  # fmt: skip
+    return (
+        V,
+        kappa,
+        cant,
+        theta_w,
+        a_nc,
+        g_n,
+        inv_v,
+        inv_r0,
+        lam_r0,
+        ps_krz,
+        math.cos(theta_w),
+        math.sin(theta_w),
+    )
 
 
 @njit(**JIT)
-def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slope, wind_t0,
-             wind_dt, wind_along, wind_vert, aero_tab, wheel, work, aero_out):  # fmt: skip
+def rhs_core(
+    t,
+    x,
+    dx,
+    p,
+    minv,
+    cc,
+    s_car0,
+    t0,
+    irr_s0,
+    irr_ds,
+    irr_val,
+    irr_slope,
+    wind_t0,
+    wind_dt,
+    wind_along,
+    wind_vert,
+    aero_tab,
+    wheel,
+    work,
+    aero_out,
+):
     """:func:`rhs` with the per-call constants ``cc`` of :func:`call_constants` (the form the
     integrator calls four times per step)."""
     V, kappa, _, theta_w, a_nc, g_n, inv_v, inv_r0, lam_r0, ps_krz, cos_w, sin_w = cc
@@ -622,18 +695,54 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slo
         for side in range(2):
             sg = 1.0 - 2.0 * side
             _add_unit(
-                gf, x, W0 + 4 * iw, True, 0.0, sg * dp, 0.0, it, s_j * lw, sg * dp, -htp,
-                p[P_KPX], p[P_KPY], p[P_KPZ], p[P_CPX], p[P_CPY], p[P_CPZ], p[P_S0P], kappa, pdelta,
-            )  # fmt: skip
+                gf,
+                x,
+                W0 + 4 * iw,
+                True,
+                0.0,
+                sg * dp,
+                0.0,
+                it,
+                s_j * lw,
+                sg * dp,
+                -htp,
+                p[P_KPX],
+                p[P_KPY],
+                p[P_KPZ],
+                p[P_CPX],
+                p[P_CPY],
+                p[P_CPZ],
+                p[P_S0P],
+                kappa,
+                pdelta,
+            )
     for ib in range(2):
         s_i = 1.0 if ib == 0 else -1.0
         it = T0 + 5 * ib
         for side in range(2):
             sg = 1.0 - 2.0 * side
             _add_unit(
-                gf, x, it, False, 0.0, sg * ds, hts, C0, s_i * lc, sg * ds, -hcs,
-                p[P_KSX], p[P_KSY], p[P_KSZ], p[P_CSX], p[P_CSY], p[P_CSZ], p[P_S0S], kappa, pdelta,
-            )  # fmt: skip
+                gf,
+                x,
+                it,
+                False,
+                0.0,
+                sg * ds,
+                hts,
+                C0,
+                s_i * lc,
+                sg * ds,
+                -hcs,
+                p[P_KSX],
+                p[P_KSY],
+                p[P_KSZ],
+                p[P_CSX],
+                p[P_CSY],
+                p[P_CSZ],
+                p[P_S0S],
+                kappa,
+                pdelta,
+            )
         if p[S_BUMP] != 0.0:
             _add_bump_stop(gf, x, it, s_i, p, kappa)
 
@@ -653,11 +762,24 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr_s0, irr_ds, irr_val, irr_slo
         s_j = float(WHEELSET_AXLE_SIGN_A[iw])
         hermite_eval(irr_s0, irr_ds, irr_val, irr_slope, s_car + s_i * lc + s_j * lw, rv, rs)
         g_y, g_z, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr = wheelset_loads(
-            (x[b + WY], x[b + WZ], x[b + WPHI], x[b + WPSI],
-             x[n + b + WY], x[n + b + WZ], x[n + b + WPHI], x[n + b + WPSI]),
+            (
+                x[b + WY],
+                x[b + WZ],
+                x[b + WPHI],
+                x[b + WPSI],
+                x[n + b + WY],
+                x[n + b + WZ],
+                x[n + b + WPHI],
+                x[n + b + WPSI],
+            ),
             (rv[0], rv[1], rv[2], rv[3], rs[0], rs[1], rs[2], rs[3]),
-            kin, cp, contact_mode, creep_mode, flange, gyro_on,
-        )  # fmt: skip
+            kin,
+            cp,
+            contact_mode,
+            creep_mode,
+            flange,
+            gyro_on,
+        )
         k = 2 * iw
         wheel[W_N, k], wheel[W_N, k + 1] = nl, nr
         wheel[W_LIFT, k], wheel[W_LIFT, k + 1] = lift_l, lift_r

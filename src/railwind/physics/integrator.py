@@ -110,8 +110,28 @@ def rk4_integrate(
     cc = call_constants(p, V, kappa, cant, theta_w)
     for step in range(n_steps + 1):
         t = t_start + step * dt
-        rhs_core(t, x, k1, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val, irr_slope,
-                 wind_t0, wind_dt, wind_along, wind_vert, aero_tab, wheel, work, aero)  # fmt: skip
+        rhs_core(
+            t,
+            x,
+            k1,
+            p,
+            minv,
+            cc,
+            s_car0,
+            t_start,
+            irr_s0,
+            irr_ds,
+            irr_val,
+            irr_slope,
+            wind_t0,
+            wind_dt,
+            wind_along,
+            wind_vert,
+            aero_tab,
+            wheel,
+            work,
+            aero,
+        )
         status = check_outcome(t, x, k1, wheel, events, dt, hf)
         if step % record_every == 0:
             record_row(rows, x, wheel, aero, record_state, out_x, out_wheel, out_aero)
@@ -128,9 +148,28 @@ def rk4_integrate(
             k_out = k2 if stage == 0 else (k3 if stage == 1 else k4)
             for i in range(n):
                 xt[i] = x[i] + c * k_prev[i]
-            rhs_core(t + c, xt, k_out, p, minv, cc, s_car0, t_start, irr_s0, irr_ds, irr_val,
-                     irr_slope, wind_t0, wind_dt, wind_along, wind_vert, aero_tab, scratch_wheel,
-                     work, scratch_aero)  # fmt: skip
+            rhs_core(
+                t + c,
+                xt,
+                k_out,
+                p,
+                minv,
+                cc,
+                s_car0,
+                t_start,
+                irr_s0,
+                irr_ds,
+                irr_val,
+                irr_slope,
+                wind_t0,
+                wind_dt,
+                wind_along,
+                wind_vert,
+                aero_tab,
+                scratch_wheel,
+                work,
+                scratch_aero,
+            )
         for i in range(n):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return status, step, rows

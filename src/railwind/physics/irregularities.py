@@ -122,9 +122,7 @@ def ore_psd(omega_rad_m: float | np.ndarray, channel: str, level: str) -> float 
     om = np.asarray(omega_rad_m, dtype=np.float64)
     if not np.all(np.isfinite(om)) or np.any(om < 0.0):
         bad = om[~(np.isfinite(om) & (om >= 0.0))].ravel()[0]
-        raise ParameterError(
-            f"omega_rad_m={float(bad)!r} is outside the allowed range [0, inf) rad/m"
-        )
+        raise ParameterError(f"omega_rad_m={float(bad)!r} is outside the allowed range [0, inf) rad/m")
     o2 = om * om
     base = c["Omega_c"] ** 2 / ((o2 + c["Omega_r"] ** 2) * (o2 + c["Omega_c"] ** 2))
     if channel == "alignment":
@@ -137,9 +135,7 @@ def ore_psd(omega_rad_m: float | np.ndarray, channel: str, level: str) -> float 
     return float(s) if s.ndim == 0 else s
 
 
-def ore_band_variance(
-    channel: str, level: str, wavelength_min_m: float, wavelength_max_m: float
-) -> float:
+def ore_band_variance(channel: str, level: str, wavelength_min_m: float, wavelength_max_m: float) -> float:
     """Exact variance of one ORE channel in a wavelength band.
 
     The rational spectrum is split into partial fractions in u = Omega**2,
@@ -319,9 +315,7 @@ class IrregularityProfile:
         values = _readonly(self.values, "values")
         slopes = _readonly(self.slopes, "slopes")
         if values.shape != slopes.shape:
-            raise ParameterError(
-                f"values {values.shape} and slopes {slopes.shape} must have the same shape"
-            )
+            raise ParameterError(f"values {values.shape} and slopes {slopes.shape} must have the same shape")
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "slopes", slopes)
         check_choice("level", self.level, LEVELS)
@@ -480,9 +474,7 @@ def generate_irregularities(
     ds = check_range("ds_m", ds_m, 0.0, 1.0, unit="m")
     s0 = check_range("s_start_m", s_start_m, unit="m")
     end = check_range("length_m", length_m, s0 + ds, None, low_inclusive=True, unit="m")
-    lam_min = check_range(
-        "wavelength_min_m", wavelength_min_m, 4.0 * ds, None, low_inclusive=True, unit="m"
-    )
+    lam_min = check_range("wavelength_min_m", wavelength_min_m, 4.0 * ds, None, low_inclusive=True, unit="m")
     lam_max = check_range("wavelength_max_m", wavelength_max_m, lam_min, None, unit="m")
     r0 = check_range("ramp_start_m", ramp_start_m, s0, None, low_inclusive=True, unit="m")
     rl = check_range("ramp_length_m", ramp_length_m, 0.0, None, unit="m")

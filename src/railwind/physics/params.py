@@ -43,9 +43,7 @@ def _positive(obj: object, *, allow_zero: tuple[str, ...] = ()) -> None:
         low_ok = v >= 0 if f.name in allow_zero else v > 0
         if not math.isfinite(v) or not low_ok:
             rng = "[0, inf)" if f.name in allow_zero else "(0, inf)"
-            raise ParameterError(
-                f"{type(obj).__name__}.{f.name}={v!r} is outside the allowed range {rng}"
-            )
+            raise ParameterError(f"{type(obj).__name__}.{f.name}={v!r} is outside the allowed range {rng}")
 
 
 @dataclass(frozen=True)
@@ -191,8 +189,7 @@ class VehicleParams:
             )
         if not g.h_t_m < g.h_s_m < g.h_c_m:
             raise ParameterError(
-                "heights must satisfy h_t_m < h_s_m < h_c_m, got "
-                f"{g.h_t_m!r}, {g.h_s_m!r}, {g.h_c_m!r}"
+                f"heights must satisfy h_t_m < h_s_m < h_c_m, got {g.h_t_m!r}, {g.h_s_m!r}, {g.h_c_m!r}"
             )
         for body in (self.bogie, self.car):
             ix, iy, iz = body.I_x_kgm2, body.I_y_kgm2, body.I_z_kgm2
@@ -264,9 +261,7 @@ class ModelSwitches:
         check_choice("switches.wind_mode", self.wind_mode, WIND_MODES)
         check_choice("switches.wind_to", self.wind_to, (1, -1))
         check_choice("switches.initial_state", self.initial_state, INITIAL_STATES)
-        check_choice(
-            "switches.irregularity_channels", self.irregularity_channels, IRREGULARITY_CHANNELS
-        )
+        check_choice("switches.irregularity_channels", self.irregularity_channels, IRREGULARITY_CHANNELS)
 
     @property
     def default_dt_s(self) -> float:
@@ -298,9 +293,7 @@ def _replace_checked(obj, label: str, overrides: dict):
     valid = {f.name for f in fields(obj)}
     for k in overrides:
         if k not in valid:
-            raise ParameterError(
-                f"unknown {label} field {k!r}; valid fields are {', '.join(sorted(valid))}"
-            )
+            raise ParameterError(f"unknown {label} field {k!r}; valid fields are {', '.join(sorted(valid))}")
     return replace(obj, **overrides) if overrides else obj
 
 
@@ -337,20 +330,75 @@ def preset(name: str = "appendix2") -> VehicleParams:
 # Flat parameter array for the kernels. One index per quantity; kernels import these names.
 # ----------------------------------------------------------------------------------------------
 (
-    P_MW, P_IWX, P_IWY, P_IWZ, P_R0, P_A, P_LAM,
-    P_MT, P_ITX, P_ITY, P_ITZ,
-    P_MC, P_ICX, P_ICY, P_ICZ,
-    P_LW, P_LC, P_DP, P_DS, P_HTP, P_HTS, P_HCS, P_HC,
-    P_KPX, P_KPY, P_KPZ, P_CPX, P_CPY, P_CPZ,
-    P_KSX, P_KSY, P_KSZ, P_CSX, P_CSY, P_CSZ,
-    P_S0P, P_S0S, P_BS_GAP, P_BS_K,
-    P_F11, P_F12, P_F22, P_F33, P_MU,
-    P_KRZ, P_CRZ, P_CH, P_DELTA0, P_KF, P_DF, P_HF, P_PS,
-    P_G, P_RHO, P_AREF_D, P_AREF_L, P_AREF_M,
+    P_MW,
+    P_IWX,
+    P_IWY,
+    P_IWZ,
+    P_R0,
+    P_A,
+    P_LAM,
+    P_MT,
+    P_ITX,
+    P_ITY,
+    P_ITZ,
+    P_MC,
+    P_ICX,
+    P_ICY,
+    P_ICZ,
+    P_LW,
+    P_LC,
+    P_DP,
+    P_DS,
+    P_HTP,
+    P_HTS,
+    P_HCS,
+    P_HC,
+    P_KPX,
+    P_KPY,
+    P_KPZ,
+    P_CPX,
+    P_CPY,
+    P_CPZ,
+    P_KSX,
+    P_KSY,
+    P_KSZ,
+    P_CSX,
+    P_CSY,
+    P_CSZ,
+    P_S0P,
+    P_S0S,
+    P_BS_GAP,
+    P_BS_K,
+    P_F11,
+    P_F12,
+    P_F22,
+    P_F33,
+    P_MU,
+    P_KRZ,
+    P_CRZ,
+    P_CH,
+    P_DELTA0,
+    P_KF,
+    P_DF,
+    P_HF,
+    P_PS,
+    P_G,
+    P_RHO,
+    P_AREF_D,
+    P_AREF_L,
+    P_AREF_M,
     # switches, stored as floats
-    S_CREEP, S_CONTACT, S_PDELTA, S_BUMP, S_FLANGE, S_GYRO, S_CREEPV, S_WINDMODE, S_WINDTO,
+    S_CREEP,
+    S_CONTACT,
+    S_PDELTA,
+    S_BUMP,
+    S_FLANGE,
+    S_GYRO,
+    S_CREEPV,
+    S_WINDMODE,
+    S_WINDTO,
     N_PARAMS,
-) = range(67)  # fmt: skip
+) = range(67)
 
 CREEP_CODE = {"linear": 0, "nonlinear": 1, "paper": 2}
 CONTACT_CODE = {"linear_hertz": 0, "linear_stiff": 0, "hertz": 1}

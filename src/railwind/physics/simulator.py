@@ -221,20 +221,34 @@ class Simulator:
         w = WindInput.calm() if calm else self.wind
         irr = _FLAT_TRACK if smooth else self._irr
         rhs(
-            t_s, np.ascontiguousarray(x, dtype=np.float64), dx, self._p, self._minv, speed_ms,
-            kappa_1m, cant_rad, self.s_m, self.t_s, *irr, w.t0_s, w.dt_s, w.along_ms,
-            w.vertical_ms, math.radians(w.angle_deg), self._aero_tab, self._wheel,
-            self._work, self._aero_out,
-        )  # fmt: skip
+            t_s,
+            np.ascontiguousarray(x, dtype=np.float64),
+            dx,
+            self._p,
+            self._minv,
+            speed_ms,
+            kappa_1m,
+            cant_rad,
+            self.s_m,
+            self.t_s,
+            *irr,
+            w.t0_s,
+            w.dt_s,
+            w.along_ms,
+            w.vertical_ms,
+            math.radians(w.angle_deg),
+            self._aero_tab,
+            self._wheel,
+            self._work,
+            self._aero_out,
+        )
         return dx
 
     def wheel_forces(self) -> np.ndarray:
         """(5, 8) wheel quantities of the last :meth:`derivative` call (P, Q, flange, N, lift)."""
         return self._wheel.copy()
 
-    def jacobian(
-        self, x: np.ndarray, speed_ms: float, kappa_1m: float, cant_rad: float
-    ) -> np.ndarray:
+    def jacobian(self, x: np.ndarray, speed_ms: float, kappa_1m: float, cant_rad: float) -> np.ndarray:
         """(62, 62) Jacobian of the smooth, calm model at ``x`` by central differences."""
         n = dofs.N_STATE
         J = np.empty((n, n))
@@ -345,11 +359,30 @@ class Simulator:
         out_aero = np.empty((rows, N_AERO))
         w = self.wind
         status, steps, nrec = rk4_integrate(
-            self.x, self.t_s, n_steps, self.dt_s, speed_ms, kappa_1m, cant_rad, self.s_m,
-            *self._irr, w.t0_s, w.dt_s, w.along_ms, w.vertical_ms, math.radians(w.angle_deg),
-            self._aero_tab, self._p, self._minv, record_every, record_state, out_x, out_wheel,
-            out_aero, self.events,
-        )  # fmt: skip
+            self.x,
+            self.t_s,
+            n_steps,
+            self.dt_s,
+            speed_ms,
+            kappa_1m,
+            cant_rad,
+            self.s_m,
+            *self._irr,
+            w.t0_s,
+            w.dt_s,
+            w.along_ms,
+            w.vertical_ms,
+            math.radians(w.angle_deg),
+            self._aero_tab,
+            self._p,
+            self._minv,
+            record_every,
+            record_state,
+            out_x,
+            out_wheel,
+            out_aero,
+            self.events,
+        )
         t = self.t_s + np.arange(nrec) * record_every * self.dt_s
         self.t_s += steps * self.dt_s
         self.s_m += steps * self.dt_s * speed_ms
@@ -365,8 +398,9 @@ class Simulator:
         if chunk.status == STATUS_DIVERGED:
             raise SimulationDiverged(
                 f"simulation diverged at t = {chunk.status_time_s:.4f} s (non-finite or > 1 m / "
-                f"1 rad state); dt_s = {self.dt_s}", chunk.status_time_s,
-            )  # fmt: skip
+                f"1 rad state); dt_s = {self.dt_s}",
+                chunk.status_time_s,
+            )
 
 
 _FLAT_TRACK = (0.0, 1.0, np.zeros((4, 2)), np.zeros((4, 2)))

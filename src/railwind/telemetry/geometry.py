@@ -123,9 +123,7 @@ class Track:
         k = np.broadcast_to(np.asarray(self.kappa_grid, dtype=np.float64), s.shape)
         c = np.broadcast_to(np.asarray(self.cant_grid, dtype=np.float64), s.shape)
         if s.size < 2 or not np.all(np.diff(s) > 0) or not np.all(np.isfinite(k + c)):
-            raise ParameterError(
-                "s_grid_m must be increasing with >= 2 points and finite kappa/cant values"
-            )
+            raise ParameterError("s_grid_m must be increasing with >= 2 points and finite kappa/cant values")
         ds = np.diff(s)
         h = np.concatenate([[0.0], -np.cumsum(0.5 * (k[1:] + k[:-1]) * ds)])
         hm = 0.5 * (h[1:] + h[:-1])
@@ -318,9 +316,7 @@ def body_poses(
     q = body_dofs(x, body)
     k = float(exaggeration)
     s = np.asarray(s_car_m, dtype=np.float64).ravel() + body_station_m(body, params)
-    local = np.stack(
-        [np.zeros_like(s), k * q["y"], body_height_m(body, params) + k * q["z"]], axis=1
-    )
+    local = np.stack([np.zeros_like(s), k * q["y"], body_height_m(body, params) + k * q["z"]], axis=1)
     tk = _as_track(track, cant_rad)
     translation = track_to_world(s, local, tk)
     rot = quat_mul(quat_axis(2, k * q["psi"]), quat_axis(1, k * q["theta"]))

@@ -180,9 +180,7 @@ class Trajectory:
     @property
     def geometry(self) -> geo.Track:
         """The track: ``track`` if given, else the constant curve ``radius_m``, ``cant_rad``."""
-        return (
-            self.track if self.track is not None else geo.Track.curve(self.radius_m, self.cant_rad)
-        )
+        return self.track if self.track is not None else geo.Track.curve(self.radius_m, self.cant_rad)
 
     def car_arc_length_m(self) -> Array:
         """Arc length of the car CG [m]: ``s_m``, else integrated from the speed, else 0."""
@@ -450,9 +448,7 @@ def _log_track(rec: Any, traj: Trajectory, s_car: Array, k_irr: float) -> None:
         e[:, 2] -= 0.12
         ends.append(geo.track_to_world(s[j], e, tk))
     strips = np.stack(ends, axis=1)  # (m, 2, 3)
-    rec.log(
-        paths.SLEEPERS, rr.LineStrips3D(strips, radii=[0.05], colors=[_SLEEPER_RGB]), static=True
-    )
+    rec.log(paths.SLEEPERS, rr.LineStrips3D(strips, radii=[0.05], colors=[_SLEEPER_RGB]), static=True)
 
 
 def _log_vehicle(
@@ -472,9 +468,7 @@ def _log_vehicle(
     for body in geo.BODIES:
         ent = paths.body(body)
         tr, q = geo.body_poses(body, x, s_car, p, traj.geometry, exaggeration=k)
-        rec.send_columns(
-            ent, indexes=index, columns=rr.Transform3D.columns(translation=tr, quaternion=q)
-        )
+        rec.send_columns(ent, indexes=index, columns=rr.Transform3D.columns(translation=tr, quaternion=q))
     # static shapes in the body frames (send_columns without an index = static, one row)
     floor = g.h_s_m + 0.2  # [m] above top of rail: visual choice (the model has no floor)
     top = max(c.height_m, floor + 0.5)
@@ -500,9 +494,7 @@ def _log_vehicle(
         )
         rec.send_columns(paths.body(b), indexes=[], columns=frame)
     for ws in dofs.WHEELSETS:
-        axle = boxes(
-            half_sizes=[[0.06, w.a_m, 0.06]], colors=[_AXLE_RGBA], labels=[ws], show_labels=[False]
-        )
+        axle = boxes(half_sizes=[[0.06, w.a_m, 0.06]], colors=[_AXLE_RGBA], labels=[ws], show_labels=[False])
         rec.send_columns(paths.body(ws), indexes=[], columns=axle)
     for kk, wh in enumerate(dofs.WHEEL_NAMES):
         ent = paths.wheel(wh)
@@ -597,10 +589,7 @@ def _log_indices(
     import rerun as rr
 
     limit_t = [rr.TimeColumn(paths.TIMELINE, duration=traj.t_s[rows][[0, -1]])]
-    worst = {
-        root: f"{root}/worst" in traj.scalars
-        for root in (paths.QP, paths.OFFLOAD, paths.OVERTURN)
-    }
+    worst = {root: f"{root}/worst" in traj.scalars for root in (paths.QP, paths.OFFLOAD, paths.OVERTURN)}
     limits = []
     if qp is not None or worst[paths.QP]:
         limits.append((paths.QP, "limit", LIMIT))
@@ -616,9 +605,7 @@ def _log_indices(
     # one colour per wheel (wheelset hue, R lighter) in every per-wheel plot
     wheel_style = [_style(wh, _wheel_rgb(kk)) for kk, wh in enumerate(dofs.WHEEL_NAMES)]
     if qp is not None:
-        qp_mean = (
-            criteria.derailment_quotient_moving_average(qp, dt_full) if dt_full > 0 else qp
-        )
+        qp_mean = criteria.derailment_quotient_moving_average(qp, dt_full) if dt_full > 0 else qp
         for kk, wh in enumerate(dofs.WHEEL_NAMES):
             for root, values in ((paths.QP, qp), (paths.QP_MEAN, qp_mean)):
                 _send_style(rec, f"{root}/{wh}", wheel_style[kk])
@@ -657,9 +644,7 @@ def _log_channels(
         (paths.WIND_ANGLE, "angle of attack theta_w [deg]", traj.wind_angle_deg),
     ]
     if traj.aero is not None:
-        single += [
-            (ent, name, traj.aero[:, j]) for j, (name, ent) in enumerate(paths.AERO.items())
-        ]
+        single += [(ent, name, traj.aero[:, j]) for j, (name, ent) in enumerate(paths.AERO.items())]
     for i, (ent, name, values) in enumerate(single):
         if values is None:
             continue
@@ -753,9 +738,7 @@ def write_trajectory(
     rec = rr.RecordingStream(application_id, recording_id=recording_id or str(uuid.uuid4()))
     try:
         if blueprint is None:
-            start = geo.track_to_world(
-                s_car[:1], [0.0, 0.0, traj.params.geometry.h_c_m], traj.geometry
-            )[0]
+            start = geo.track_to_world(s_car[:1], [0.0, 0.0, traj.params.geometry.h_c_m], traj.geometry)[0]
             blueprint = default_blueprint(
                 vehicle=traj.x is not None, env=bool(traj.scalars), look_at_m=tuple(start)
             )
@@ -854,4 +837,3 @@ def sweep_case_name(config: Mapping[str, Any]) -> str:
     if "seed" in config:
         parts.append(f"seed{int(config['seed'])}")
     return "_".join(parts) or "run"
-

@@ -293,15 +293,9 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
             record_obs=record_obs,
         )
         gym.Wrapper.__init__(self, env)
-        if (
-            isinstance(decimate, bool)
-            or not isinstance(decimate, (int, np.integer))
-            or decimate < 1
-        ):
+        if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
             raise ParameterError(f"decimate={decimate!r} must be an integer >= 1")
-        if max_steps is not None and (
-            not isinstance(max_steps, (int, np.integer)) or max_steps < 1
-        ):
+        if max_steps is not None and (not isinstance(max_steps, (int, np.integer)) or max_steps < 1):
             raise ParameterError(f"max_steps={max_steps!r} must be None or an integer >= 1")
         if episode_trigger is not None and not callable(episode_trigger):
             raise TypeError(f"episode_trigger={episode_trigger!r} must be callable or None")
@@ -394,9 +388,7 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if key in src:
                 a = np.asarray(src[key], dtype=np.float64).ravel()
                 if a.size != width:
-                    raise ParameterError(
-                        f"frame key {key!r} must have {width} values, got {a.size}"
-                    )
+                    raise ParameterError(f"frame key {key!r} must have {width} values, got {a.size}")
                 frame[key] = a.copy()
         for key in (
             "t_s",
@@ -451,9 +443,7 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
             wind = aero[:, 3] if wind is None else wind
             yaw = aero[:, 4] if yaw is None else yaw
         scalar_keys = sorted({k for f in frames for k in f["scalars"]})
-        scalars = {
-            k: np.array([f["scalars"].get(k, math.nan) for f in frames]) for k in scalar_keys
-        }
+        scalars = {k: np.array([f["scalars"].get(k, math.nan) for f in frames]) for k in scalar_keys}
         scalars[paths.ENV_REWARD] = np.array([f["reward"] for f in frames])
         c = self._constants
         params = c.get("params")
@@ -461,8 +451,7 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
             params = VehicleParams()
         spec = getattr(self.env, "spec", None)
         title = (
-            f"{spec.id if spec is not None else type(self.env.unwrapped).__name__} "
-            f"episode {self.episode_id}"
+            f"{spec.id if spec is not None else type(self.env.unwrapped).__name__} episode {self.episode_id}"
         )
         P, Q = column("P_N"), column("Q_N")
         summary: dict[str, Any] = {
@@ -484,9 +473,7 @@ class RecordRerun(gym.Wrapper, gym.utils.RecordConstructorArgs):
         track = _episode_track(self.env.unwrapped, params, column("s_m"), kappa, cant, radius, cant0)
         side = column("wind_to")
         wind_to = (
-            np.where(np.isfinite(side), np.sign(side), 1.0)
-            if side is not None
-            else int(c.get("wind_to", 1))
+            np.where(np.isfinite(side), np.sign(side), 1.0) if side is not None else int(c.get("wind_to", 1))
         )
         return Trajectory(
             t_s=t,
