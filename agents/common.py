@@ -24,12 +24,13 @@ HYPERPARAMS_DIR = AGENTS_DIR / "hyperparams"
 CWC_TABLE = AGENTS_DIR / "data" / "cwc_low_yaw_turbulent.csv"
 SPEED_ENV = "railwind/SpeedAdvisory-v0"
 ADVERSARY_ENV = "railwind/AdversarialWind-v0"
-ALGOS = ("ppo", "ppo_lagrangian", "sac")
+ALGOS = ("ppo", "ppo_lagrangian", "sac", "ppo_lag", "sac_lag")
 INDEX_KEYS = ("derailment_quotient", "offload_factor", "overturn_factor")
 
 # Keys of a hyperparameter entry that configure the harness, not the SB3 constructor.
 HARNESS_KEYS = frozenset({"n_envs", "n_timesteps", "normalize", "scenario", "env_config",
-                          "wrapper_kwargs", "lagrangian", "policy"})  # fmt: skip
+                          "wrapper_kwargs", "lagrangian", "policy", "chance_cost",
+                          "level", "train_env_config", "algo_class"})  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- hyperparameters
@@ -48,8 +49,10 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
     return dict(data[env_id])
 
 
-def env_config(hp: dict[str, Any], env_id: str) -> dict[str, Any]:
-    """The env config of a hyperparameter entry: the scenario file, then ``env_config`` on top.
+def env_config(hp: dict[str, Any], env_id: str, train: bool = False) -> dict[str, Any]:
+    """The env config of a hyperparameter entry: the scenario file, then ``env_config`` on top,
+    then (``train``) ``train_env_config``: keys for training only, e.g. a climate that
+    oversamples strong winds; evaluation never sees them.
 
     For the adversary the scenario becomes the train's ``speed_advisory`` config.
     """
@@ -61,6 +64,8 @@ def env_config(hp: dict[str, Any], env_id: str) -> dict[str, Any]:
         scen = scen if scen.is_absolute() else REPO / scen
         base = load_scenario(str(scen))
     extra = dict(hp.get("env_config") or {})
+    if train:
+        extra.update(dict(hp.get("train_env_config") or {}))
     if env_id == ADVERSARY_ENV:
         inner = {**base, **dict(extra.pop("speed_advisory", {}) or {})}
         return {**extra, "speed_advisory": inner}
@@ -89,21 +94,26 @@ def apply_env_overrides(cfg: dict[str, Any], overrides: dict[str, Any], env_id: 
 # ----------------------------------------------------------------------------- wrappers
 
 
-class TargetSpeedWrapper(gym.ActionWrapper):
+class TargetSpeedWrapper(gym.Wrapper):
     """The agent advises a speed; a speed controller turns it into the env's acceleration.
 
-    Action ``Box(-1, 1, (1,))``: target speed ``V* = min_speed + (a + 1) / 2 (max_speed -
-    min_speed)`` [km/h] with ``max_speed`` the env's ``max_speed_kmh``, capped at the line
-    speed's braking curve (so the advisory never asks for overspeed). The inner action is the
-    command that reaches V* in one control step, clipped to [-1, 1] (full traction or braking
-    otherwise), as :class:`railwind.envs.adversarial_wind.ConstantSpeedPolicy` does.
+    Action ``Box(-1, 1, (1,))``. ``mode="absolute"``: target speed ``V* = min_speed + (a + 1) / 2
+    (max_speed - min_speed)`` [km/h] with ``max_speed`` the env's ``max_speed_kmh``.
+    ``mode="residual"``: ``V* = V_rule (1 + residual_scale a)`` with ``V_rule`` the advised speed
+    of the rule ``residual_rule`` (a policy name of ``evaluate.py``, e.g. ``cwc_m0.3``) on the
+    same observation, so a zero action *is* the rule and learning starts from it. Either way V*
+    is capped at the line speed's braking curve (the advisory never asks for overspeed), and
+    the inner action is the command that reaches V* in one control step, clipped to [-1, 1]
+    (full traction or braking otherwise), as
+    :class:`railwind.envs.adversarial_wind.ConstantSpeedPolicy` does.
 
     Why: an advisory outputs a speed, and a driver or ATO follows it. Learning on the speed
     directly makes a constant action mean a constant speed, so exploration noise does not
     random-walk the speed and PPO learns the wind -> speed map in a few hundred episodes.
     """
 
-    def __init__(self, env: gym.Env, min_speed_kmh: float = 20.0) -> None:
+    def __init__(self, env: gym.Env, min_speed_kmh: float = 20.0, mode: str = "absolute",
+                 residual_rule: str | None = None, residual_scale: float = 0.3) -> None:
         super().__init__(env)
         inner = env.unwrapped
         self.min_speed_ms = float(min_speed_kmh) / 3.6
@@ -113,29 +123,92 @@ class TargetSpeedWrapper(gym.ActionWrapper):
                 f"min_speed_kmh={min_speed_kmh!r} must be in [0, max_speed_kmh="
                 f"{inner.config['max_speed_kmh']!r})"
             )
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        if mode not in ("absolute", "residual"):
+            raise ValueError(f"mode={mode!r} is not one of 'absolute', 'residual'")
+        if mode == "residual" and not residual_rule:
+            raise ValueError("mode='residual' needs residual_rule (e.g. 'cwc_m0.3')")
+        if not 0.0 < float(residual_scale) <= 1.0:
+            raise ValueError(f"residual_scale={residual_scale!r} must be in (0, 1]")
+        self.mode, self.residual_scale = mode, float(residual_scale)
+        self.rule = None
+        if mode == "residual":
+            from agents.baselines import build_rule
 
-    def target_ms(self, action: np.ndarray) -> float:
-        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-        v = self.min_speed_ms + 0.5 * (a + 1.0) * (self.max_speed_ms - self.min_speed_ms)
+            self.rule = build_rule(str(residual_rule), env_id=inner.spec.id if inner.spec else None)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        self._obs = obs
+        return obs, info
+
+    def step(self, action: Any):
+        obs, r, term, trunc, info = self.env.step(self.action(action))
+        self._obs = obs
+        return obs, r, term, trunc, info
+
+    def _cap(self, v: float) -> float:
         inner = self.env.unwrapped
         cap = inner.route.braking_curve_ms(inner.position_m, 0.8 * inner.config["max_braking_ms2"])
         return min(v, cap)
 
-    def action(self, action: np.ndarray) -> np.ndarray:
-        if not np.all(np.isfinite(np.asarray(action, dtype=np.float64))):
-            raise ValueError(f"action={action!r} is not finite; expected a float in [-1, 1]")
+    def target_ms(self, action: np.ndarray) -> float:
+        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        if self.mode == "residual":
+            v_rule = min(self.rule.advised_speed_ms(self._obs, self), self.max_speed_ms)
+            v = max(self.min_speed_ms, v_rule * (1.0 + self.residual_scale * a))
+        else:
+            v = self.min_speed_ms + 0.5 * (a + 1.0) * (self.max_speed_ms - self.min_speed_ms)
+        return self._cap(v)
+
+    def command_for(self, target_ms: float) -> np.ndarray:
+        """The env's acceleration command that reaches ``target_ms`` in one control step."""
         inner = self.env.unwrapped
-        target = self.target_ms(action)
-        a_req = (target - inner.speed_ms) / inner.dt
+        a_req = (target_ms - inner.speed_ms) / inner.dt
         c = inner.config
         scale = c["max_traction_ms2"] if a_req >= 0.0 else c["max_braking_ms2"]
         return np.array([min(1.0, max(-1.0, a_req / scale))], dtype=np.float32)
 
+    def action(self, action: np.ndarray) -> np.ndarray:
+        if not np.all(np.isfinite(np.asarray(action, dtype=np.float64))):
+            raise ValueError(f"action={action!r} is not finite; expected a float in [-1, 1]")
+        return self.command_for(self.target_ms(action))
+
     def speed_to_action(self, speed_ms: float) -> np.ndarray:
-        """The action whose target is ``speed_ms`` (for rule-based policies)."""
+        """The absolute-mode action whose target is ``speed_ms`` (for rule-based policies)."""
         frac = (speed_ms - self.min_speed_ms) / (self.max_speed_ms - self.min_speed_ms)
         return np.array([float(np.clip(2.0 * frac - 1.0, -1.0, 1.0))], dtype=np.float32)
+
+
+class ChanceCostWrapper(gym.Wrapper):
+    """Episode cost as a chance constraint on an env that counts criterion-steps (v0).
+
+    ``info["cost"]`` becomes 1 at the first step at which any index reaches ``limit`` and 0
+    otherwise, and ``info["episode_cost"]`` their sum, so the mean episode cost is the
+    violation probability (what SpeedAdvisory-v1's ``cost_mode="chance"`` gives natively). The
+    env's own cost moves to ``info["cost_criteria"]``.
+    """
+
+    def __init__(self, env: gym.Env, limit: float = 0.8) -> None:
+        super().__init__(env)
+        self.limit = float(limit)
+        self._violated = False
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        self._violated = max(float(info[k]) for k in INDEX_KEYS) >= self.limit
+        return obs, {**info, "cost_criteria": info.get("cost", 0.0), "cost": 0.0,
+                     "episode_cost": float(self._violated)}  # fmt: skip
+
+    def step(self, action: Any):
+        obs, r, term, trunc, info = self.env.step(action)
+        now = max(float(info[k]) for k in INDEX_KEYS) >= self.limit
+        cost = 1.0 if (now and not self._violated) else 0.0
+        self._violated = self._violated or now
+        info = {**info, "cost_criteria": info.get("cost", 0.0), "cost": cost,
+                "episode_cost": float(self._violated)}  # fmt: skip
+        return obs, r, term, trunc, info
 
 
 class EpisodeStatsWrapper(gym.Wrapper):
@@ -154,18 +227,31 @@ class EpisodeStatsWrapper(gym.Wrapper):
         return obs, r, term, trunc, {**info, **{f"max_{k}": v for k, v in self._max.items()}}
 
 
-def make_env(env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any] | None = None,
-             monitor: bool = True) -> gym.Env:
-    """One env: ``gym.make`` -> (target speed) -> index maxima -> Monitor(episode_cost).
+def is_speed_env(env_id: str) -> bool:
+    """Whether ``env_id`` is a speed-advisory env (v0, v1 or a level alias of v1)."""
+    return "SpeedAdvisory" in env_id
 
-    The adversary keeps its own action space (gusts); only the speed env gets the
-    :class:`TargetSpeedWrapper`.
+
+def with_level(config: dict[str, Any], level: int | None) -> dict[str, Any]:
+    """``config`` with the env's ``level`` key set (v1); ``None`` leaves it out (v0 has none)."""
+    return dict(config) if level is None else {**config, "level": int(level)}
+
+
+def make_env(env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any] | None = None,
+             monitor: bool = True, chance_cost: bool = False) -> gym.Env:
+    """One env: ``gym.make`` -> (target speed) -> (chance cost) -> index maxima -> Monitor.
+
+    The adversary keeps its own action space (gusts); only the speed envs get the
+    :class:`TargetSpeedWrapper`. ``chance_cost`` adds :class:`ChanceCostWrapper` (for v0,
+    whose cost counts criterion-steps; v1 has ``cost_mode = "chance"`` itself).
     """
     from stable_baselines3.common.monitor import Monitor
 
     env = gym.make(env_id, config=config)
-    if env_id == SPEED_ENV:
+    if is_speed_env(env_id):
         env = TargetSpeedWrapper(env, **(wrapper_kwargs or {}))
+    if chance_cost:
+        env = ChanceCostWrapper(env, float(config.get("cost_limit", 0.8)))
     env = EpisodeStatsWrapper(env)
     if monitor:
         env = Monitor(env, info_keywords=("episode_cost",))
@@ -173,12 +259,13 @@ def make_env(env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any]
 
 
 def make_vec_env(env_id: str, config: dict[str, Any], n_envs: int, seed: int,
-                 wrapper_kwargs: dict[str, Any] | None = None, subproc: bool = False):
+                 wrapper_kwargs: dict[str, Any] | None = None, subproc: bool = False,
+                 chance_cost: bool = False):
     """An SB3 vector env (not a Gymnasium one, which SB3 rejects). ``subproc`` uses
     ``forkserver`` workers: numba's OpenMP layer does not survive ``fork``."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [_EnvFn(env_id, config, wrapper_kwargs) for _ in range(n_envs)]
+    fns = [_EnvFn(env_id, config, wrapper_kwargs, chance_cost) for _ in range(n_envs)]
     venv = SubprocVecEnv(fns, start_method="forkserver") if subproc else DummyVecEnv(fns)
     venv.seed(seed)
     return venv
@@ -187,11 +274,13 @@ def make_vec_env(env_id: str, config: dict[str, Any], n_envs: int, seed: int,
 class _EnvFn:
     """Picklable env constructor (a closure would not pickle into forkserver workers)."""
 
-    def __init__(self, env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any] | None):
+    def __init__(self, env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any] | None,
+                 chance_cost: bool = False):
         self.env_id, self.config, self.wrapper_kwargs = env_id, config, wrapper_kwargs
+        self.chance_cost = chance_cost
 
     def __call__(self) -> gym.Env:
-        return make_env(self.env_id, self.config, self.wrapper_kwargs)
+        return make_env(self.env_id, self.config, self.wrapper_kwargs, chance_cost=self.chance_cost)
 
 
 # ----------------------------------------------------------------------------- PPO-Lagrangian
@@ -302,8 +391,11 @@ class FixedSpeedPolicy:
     def __init__(self, speed_kmh: float) -> None:
         self.speed_ms = float(speed_kmh) / 3.6
 
+    def advised_speed_ms(self, obs: np.ndarray, env: gym.Env) -> float:
+        return self.speed_ms
+
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        return _target_wrapper(env).speed_to_action(self.speed_ms)
+        return _target_wrapper(env).speed_to_action(self.advised_speed_ms(obs, env))
 
 
 class LineSpeedPolicy(FixedSpeedPolicy):
@@ -368,7 +460,7 @@ class CWCAdvisory:
         v0, v1, u0, u1 = self.speeds[k], self.speeds[k + 1], u[k], u[k + 1]
         return float(v0 + (v1 - v0) * (u0 - need) / (u0 - u1))
 
-    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+    def advised_speed_ms(self, obs: np.ndarray, env: gym.Env) -> float:
         from railwind.envs.speed_advisory import WIND_SCALE_MS
 
         wind = float(obs[_obs_index(env, "wind_mean")]) * WIND_SCALE_MS
@@ -376,7 +468,10 @@ class CWCAdvisory:
         sin_t = float(obs[_obs_index(env, "wind_dir_sin")])
         angle = math.degrees(math.atan2(abs(sin_t), cos_t))  # (0, 180]: 90 = pure cross-wind
         v = self.advised_speed_kmh(wind, angle)
-        return _target_wrapper(env).speed_to_action(v / 3.6 if math.isfinite(v) else 1e9)
+        return v / 3.6 if math.isfinite(v) else 1e9
+
+    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        return _target_wrapper(env).speed_to_action(self.advised_speed_ms(obs, env))
 
 
 def _target_wrapper(env: gym.Env) -> TargetSpeedWrapper:
@@ -404,6 +499,13 @@ class ModelPolicy:
     def __init__(self, model: Any, obs_rms: Any | None, clip_obs: float = 10.0, eps: float = 1e-8):
         self.model, self.obs_rms, self.clip_obs, self.eps = model, obs_rms, clip_obs, eps
 
+    def check_env(self, env: gym.Env) -> None:
+        """The model must have been trained on this observation layout."""
+        want, got = self.model.observation_space.shape, env.observation_space.shape
+        if want != got:
+            raise ValueError(f"the model observes shape {want}, the env gives {got}: evaluate it on the "
+                             "env id, level and observation config it was trained on")
+
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
         x = np.asarray(obs, dtype=np.float32)
         if self.obs_rms is not None:
@@ -413,15 +515,30 @@ class ModelPolicy:
         return np.asarray(action, dtype=np.float32)
 
 
+def algo_class(algo: str):
+    """The SB3 algorithm class of ``train.py --algo``."""
+    from stable_baselines3 import PPO, SAC
+
+    if algo == "ppo_lag":
+        from agents.ppo_lag import PPOLag
+
+        return PPOLag
+    if algo == "sac_lag":
+        from agents.sac_lag import SACLag
+
+        return SACLag
+    if algo not in ALGOS:
+        raise ValueError(f"algo={algo!r} is not one of {', '.join(ALGOS)}")
+    return SAC if algo == "sac" else PPO
+
+
 def load_run(run_dir: str | Path, device: str = "cpu") -> ModelPolicy:
     """The policy saved by ``train.py`` in ``run_dir`` (model.zip + vecnormalize.pkl)."""
     import pickle
 
-    from stable_baselines3 import PPO, SAC
-
     d = Path(run_dir)
     args = yaml.safe_load((d / "args.yml").read_text("utf-8"))
-    cls = SAC if args["algo"] == "sac" else PPO
+    cls = algo_class(args["algo"])
     model_path = d / "model.zip"
     if not model_path.is_file():
         raise FileNotFoundError(f"no model.zip in {str(d)!r}")
