@@ -30,7 +30,7 @@ from agents.common import (
     FixedSpeedPolicy,
     LineSpeedPolicy,
     _obs_index,
-    _target_wrapper,
+    speed_action,
 )
 
 RULE_NAMES = ("line_speed", "fixed_<km/h>", "cwc", "cwc_m<margin>", "tuned_rule", "hold_always", "oracle")
@@ -143,11 +143,11 @@ class TunedRule(CWCAdvisory):
 class HoldAlways:
     """Holds before the exposed section on every episode (the always-safe, slow action)."""
 
+    def advised_speed_ms(self, obs: np.ndarray, env: gym.Env) -> None:
+        return None
+
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        w = _target_wrapper(env)
-        if not hasattr(w, "hold_action"):
-            raise ValueError(f"hold_always: the env {env.unwrapped.spec.id!r} has no hold action")
-        return w.hold_action()
+        return speed_action(env, None)
 
 
 class OraclePolicy:
@@ -170,7 +170,8 @@ class OraclePolicy:
         self.current = self.table[seed]
 
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        w = _target_wrapper(env)
-        if isinstance(self.current, str) and self.current == "hold":
-            return w.hold_action()
-        return w.speed_to_action(float(self.current) / 3.6)
+        if self.current == "hold":
+            return speed_action(env, None)
+        if self.current == "none":  # no safe action: the fastest grid speed (all violate)
+            return np.ones(1, dtype=np.float32)
+        return speed_action(env, float(self.current) / 3.6)

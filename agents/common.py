@@ -116,8 +116,14 @@ class TargetSpeedWrapper(gym.Wrapper):
                  residual_rule: str | None = None, residual_scale: float = 0.3) -> None:
         super().__init__(env)
         inner = env.unwrapped
+        # an env that takes an advised speed itself (v1: its own ATO, ATP and hold) gets the
+        # speed through its action_for_speed; v0 takes an acceleration, made here
+        self.native = hasattr(inner, "action_for_speed")
+        if self.native:
+            min_speed_kmh = inner.config["min_speed_kmh"]
         self.min_speed_ms = float(min_speed_kmh) / 3.6
-        self.max_speed_ms = inner.config["max_speed_kmh"] / 3.6
+        top_kmh = float(inner.speed_grid_kmh[-1]) if self.native else inner.config["max_speed_kmh"]
+        self.max_speed_ms = top_kmh / 3.6
         if not 0.0 <= self.min_speed_ms < self.max_speed_ms:
             raise ValueError(
                 f"min_speed_kmh={min_speed_kmh!r} must be in [0, max_speed_kmh="
@@ -153,14 +159,33 @@ class TargetSpeedWrapper(gym.Wrapper):
         cap = inner.route.braking_curve_ms(inner.position_m, 0.8 * inner.config["max_braking_ms2"])
         return min(v, cap)
 
-    def target_ms(self, action: np.ndarray) -> float:
+    def target_ms(self, action: np.ndarray) -> float | None:
+        """The advised speed [m/s] of ``action``; None: hold (the residual's rule holds)."""
         a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
         if self.mode == "residual":
-            v_rule = min(self.rule.advised_speed_ms(self._obs, self), self.max_speed_ms)
-            v = max(self.min_speed_ms, v_rule * (1.0 + self.residual_scale * a))
+            v_rule = self.rule.advised_speed_ms(self._obs, self)
+            if v_rule is None:
+                return None
+            v = max(self.min_speed_ms, min(v_rule, self.max_speed_ms) * (1.0 + self.residual_scale * a))
         else:
             v = self.min_speed_ms + 0.5 * (a + 1.0) * (self.max_speed_ms - self.min_speed_ms)
-        return self._cap(v)
+        return v if self.native else self._cap(v)
+
+    def hold_action(self) -> np.ndarray:
+        """The env's hold request (v1); ValueError on an env without a hold."""
+        if not self.native:
+            raise ValueError(f"the env {self.env.unwrapped.spec.id!r} has no hold action")
+        from railwind.envs.speed_advisory_v1 import HOLD_ACTION
+
+        return np.array([HOLD_ACTION], dtype=np.float32)
+
+    def speed_action(self, speed_ms: float | None) -> np.ndarray:
+        """The *inner* env's action that advises ``speed_ms`` (None: hold)."""
+        if speed_ms is None:
+            return self.hold_action()
+        if self.native:
+            return self.env.unwrapped.action_for_speed(min(speed_ms, self.max_speed_ms) * 3.6)
+        return self.command_for(self._cap(speed_ms))
 
     def command_for(self, target_ms: float) -> np.ndarray:
         """The env's acceleration command that reaches ``target_ms`` in one control step."""
@@ -173,10 +198,10 @@ class TargetSpeedWrapper(gym.Wrapper):
     def action(self, action: np.ndarray) -> np.ndarray:
         if not np.all(np.isfinite(np.asarray(action, dtype=np.float64))):
             raise ValueError(f"action={action!r} is not finite; expected a float in [-1, 1]")
-        return self.command_for(self.target_ms(action))
+        return self.speed_action(self.target_ms(action))
 
     def speed_to_action(self, speed_ms: float) -> np.ndarray:
-        """The absolute-mode action whose target is ``speed_ms`` (for rule-based policies)."""
+        """The absolute-mode action of this wrapper whose target is ``speed_ms`` (v0 rules)."""
         frac = (speed_ms - self.min_speed_ms) / (self.max_speed_ms - self.min_speed_ms)
         return np.array([float(np.clip(2.0 * frac - 1.0, -1.0, 1.0))], dtype=np.float32)
 
@@ -241,15 +266,19 @@ def make_env(env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any]
              monitor: bool = True, chance_cost: bool = False) -> gym.Env:
     """One env: ``gym.make`` -> (target speed) -> (chance cost) -> index maxima -> Monitor.
 
-    The adversary keeps its own action space (gusts); only the speed envs get the
-    :class:`TargetSpeedWrapper`. ``chance_cost`` adds :class:`ChanceCostWrapper` (for v0,
-    whose cost counts criterion-steps; v1 has ``cost_mode = "chance"`` itself).
+    The adversary keeps its own action space (gusts); v0 gets the :class:`TargetSpeedWrapper`
+    always, v1 (whose action is an advised speed already) only in residual mode. ``chance_cost``
+    adds :class:`ChanceCostWrapper` (for v0, whose cost counts criterion-steps; v1 has
+    ``cost_mode = "chance"`` itself).
     """
     from stable_baselines3.common.monitor import Monitor
 
     env = gym.make(env_id, config=config)
+    wk = dict(wrapper_kwargs or {})
     if is_speed_env(env_id):
-        env = TargetSpeedWrapper(env, **(wrapper_kwargs or {}))
+        native = hasattr(env.unwrapped, "action_for_speed")
+        if not native or wk.get("mode", "absolute") == "residual":
+            env = TargetSpeedWrapper(env, **wk)
     if chance_cost:
         env = ChanceCostWrapper(env, float(config.get("cost_limit", 0.8)))
     env = EpisodeStatsWrapper(env)
@@ -395,7 +424,7 @@ class FixedSpeedPolicy:
         return self.speed_ms
 
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        return _target_wrapper(env).speed_to_action(self.advised_speed_ms(obs, env))
+        return speed_action(env, self.advised_speed_ms(obs, env))
 
 
 class LineSpeedPolicy(FixedSpeedPolicy):
@@ -405,7 +434,7 @@ class LineSpeedPolicy(FixedSpeedPolicy):
         super().__init__(math.inf)
 
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        return np.ones(1, dtype=np.float32)
+        return np.ones(1, dtype=np.float32)  # the top of the range: v0 and v1 cap it
 
 
 class CWCAdvisory:
@@ -471,7 +500,26 @@ class CWCAdvisory:
         return v / 3.6 if math.isfinite(v) else 1e9
 
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        return _target_wrapper(env).speed_to_action(self.advised_speed_ms(obs, env))
+        return speed_action(env, self.advised_speed_ms(obs, env))
+
+
+def speed_action(env: gym.Env, speed_ms: float | None) -> np.ndarray:
+    """The action of ``env`` (as the policy sees it) that advises ``speed_ms`` (None: hold).
+
+    v1 takes an advised speed (``action_for_speed``); v0 goes through the absolute-mode
+    :class:`TargetSpeedWrapper`.
+    """
+    inner = env.unwrapped
+    if hasattr(inner, "action_for_speed"):
+        if speed_ms is None:
+            from railwind.envs.speed_advisory_v1 import HOLD_ACTION
+
+            return np.array([HOLD_ACTION], dtype=np.float32)
+        top = float(inner.speed_grid_kmh[-1])
+        return inner.action_for_speed(min(speed_ms * 3.6, top))
+    if speed_ms is None:
+        raise ValueError(f"the env {inner.spec.id if inner.spec else inner!r} has no hold action")
+    return _target_wrapper(env).speed_to_action(speed_ms)
 
 
 def _target_wrapper(env: gym.Env) -> TargetSpeedWrapper:

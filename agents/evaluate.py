@@ -137,20 +137,45 @@ def run_episodes(
             obs, r, term, trunc, info = env.step(policy(obs, env))
             ret += float(r)
             steps += 1
-            held = held or bool(info.get("held", False))
             if term or trunc:
                 break
-        rows.append(_episode_row(spec, seed, ret, steps, held, worst_start, info))
+        rows.append(_episode_row(spec, seed, ret, steps, held, worst_start, info, _route_length(env)))
     env.close()
     return rows
 
 
+def _route_length(env) -> float:
+    route = getattr(env.unwrapped, "route", None)  # the adversary's train env has it inside
+    return float(route.length_m) if route is not None else math.nan
+
+
 def _episode_row(
-    spec: str, seed: int, ret: float, steps: int, held: bool, worst_start: float, info: dict[str, Any]
+    spec: str,
+    seed: int,
+    ret: float,
+    steps: int,
+    held: bool,
+    worst_start: float,
+    info: dict[str, Any],
+    route_length_m: float,
 ) -> dict[str, Any]:
+    """The episode's summary. Trip time: v1's ``info["trip_time_s"]`` (a hold's includes its
+    delay), v0's time at the route end; NaN for an episode that did not finish (or hold).
+    Mean speed: route length / trip time where there is one (so a hold counts with its delay),
+    else distance / time run."""
     maxima = {f"max_{k}": float(info[f"max_{k}"]) for k in INDEX_KEYS}
     worst = max(maxima.values())
-    done = info["outcome"] == "end_of_route"
+    outcome = str(info["outcome"])
+    if "trip_time_s" in info:
+        trip = float(info["trip_time_s"])
+    else:
+        trip = float(info["t_s"]) if outcome == "end_of_route" else math.nan
+    held = held or outcome == "held"
+    if math.isfinite(trip) and trip > 0.0:
+        speed = 3.6 * route_length_m / trip
+    else:
+        speed = 3.6 * float(info["s_m"]) / max(float(info["t_s"]), 1e-9)
+    violated = bool(info.get("violated", worst >= VIOLATION_LIMIT)) or worst >= VIOLATION_LIMIT
     label = policy_label(spec)
     return {
         "policy": label,
@@ -158,15 +183,16 @@ def _episode_row(
         "seed": seed,
         "return": ret,
         "steps": steps,
-        "outcome": info["outcome"],
-        "trip_time_s": float(info["t_s"]) if done else math.nan,
-        "mean_speed_kmh": 3.6 * float(info["s_m"]) / max(float(info["t_s"]), 1e-9),
+        "outcome": outcome,
+        "trip_time_s": trip,
+        "mean_speed_kmh": speed,
         "episode_cost": float(info["episode_cost"]),
-        "violation": worst >= VIOLATION_LIMIT,
+        "violation": violated,
         "held": held,
         "worst_index": worst,
         "worst_index_at_start": worst_start,
         "wind_mean_ms": float(info.get("wind_mean_ms", math.nan)),
+        "load": str(info.get("load", "")),
         "weight": float(info.get("importance_weight", 1.0)),
         **maxima,
     }

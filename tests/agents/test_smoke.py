@@ -7,6 +7,7 @@ full training is a documented command (agents/README.md), not part of the suite.
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -62,11 +63,58 @@ def test_evaluate_runs_baselines_and_the_model(lagrangian_run: Path, tmp_path: P
     seeds = {p: sorted(r["seed"] for r in rows if r["policy"] == p) for p in policies}
     assert len({tuple(v) for v in seeds.values()}) == 1
     summary = list(csv.DictReader((out / "summary.csv").open()))
-    assert [s["policy"] for s in summary] == ["line_speed", "fixed:60", "cwc", "ppo_lagrangian"]
+    assert [s["policy"] for s in summary] == ["line_speed", "fixed:60", "cwc", "ppo_lagrangian_0"]
     for s in summary:
         assert 0.0 <= float(s["violation_rate"]) <= 1.0
     assert "| policy |" in proc.stdout and (out / "summary.md").is_file()
-    assert (out / "figures" / "tradeoff.png").is_file()
+    assert (out / "figures" / "pareto.png").is_file()
+
+
+@pytest.fixture(scope="module")
+def ppo_lag_run(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("runs") / "ppo_lag_0"
+    _run("train.py", "--algo", "ppo_lag", "--seed", "0", "--n-timesteps", "48", "--n-envs", "2",
+         "--hp", "n_steps=12", "batch_size=12", "n_epochs=1", "--run-dir", str(run), "--quiet", *SHORT)
+    return run
+
+
+def test_ppo_lag_writes_lambda_and_speed(ppo_lag_run: Path) -> None:
+    for name in ("config.yml", "args.yml", "command.txt", "model.zip", "vecnormalize.pkl",
+                 "episodes.csv", "lagrange.csv", "train_summary.json"):  # fmt: skip
+        assert (ppo_lag_run / name).is_file(), name
+    summary = json.loads((ppo_lag_run / "train_summary.json").read_text())
+    assert summary["n_timesteps"] == 48 and summary["wall_s"] > 0 and summary["steps_per_s"] > 0
+    rows = list(csv.DictReader((ppo_lag_run / "lagrange.csv").open()))
+    assert len(rows) == 2  # one multiplier update per rollout of 2 x 12 steps
+    # 6-step episodes at the rule's speed do not violate: J_c = 0 < 0.01, so lambda falls
+    lam = [float(r["lambda"]) for r in rows]
+    assert all(float(r["episode_cost"]) == 0.0 for r in rows) and lam[1] < lam[0]
+    cfg = yaml.safe_load((ppo_lag_run / "config.yml").read_text())
+    assert cfg["hyperparams"]["wrapper_kwargs"]["mode"] == "residual"
+
+
+def test_evaluate_json_is_the_last_line(ppo_lag_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    proc = _run("evaluate.py", "--policies", "fixed_60", "cwc_m0.3", str(ppo_lag_run), "--episodes", "3",
+                "--workers", "2", "--json", "--out", str(out), *SHORT)
+    results = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert [r["policy"] for r in results] == ["fixed_60", "cwc_m0.3", "ppo_lag_0"]
+    for r in results:
+        assert set(r) == {"policy", "episodes", "violation_rate", "violation_ci95", "mean_speed_kmh",
+                          "trip_time_s", "hold_rate"}  # fmt: skip
+        assert r["episodes"] == 3 and 0.0 <= r["violation_ci95"][0] <= r["violation_rate"] <= r["violation_ci95"][1]
+    stats = json.loads((out / "stats.json").read_text())
+    assert {p["policy"] for p in stats["paired"]} == {"cwc_m0.3", "ppo_lag_0"}  # against fixed_60
+    assert (out / "figures" / "pareto.png").is_file() and (out / "by_wind.csv").is_file()
+    # the residual model at a = 0 is its rule: at worst a fraction of the rule's speed away
+    assert abs(results[2]["mean_speed_kmh"] - results[1]["mean_speed_kmh"]) < 0.3 * results[1]["mean_speed_kmh"]
+
+
+def test_evaluation_refuses_training_seeds(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, str(AGENTS / "evaluate.py"), "--policies", "fixed_60",
+                           "--episodes", "1", "--base-seed", "5", "--out", str(tmp_path)], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode != 0 and "training seeds" in proc.stderr
 
 
 def test_sac_and_the_adversary_train_and_evaluate(tmp_path: Path) -> None:
@@ -74,6 +122,10 @@ def test_sac_and_the_adversary_train_and_evaluate(tmp_path: Path) -> None:
     _run("train.py", "--algo", "sac", "--n-timesteps", "24", "--n-envs", "1", "--hp", "learning_starts=8",
          "batch_size=8", "--run-dir", str(sac), "--quiet", *SHORT)
     assert (sac / "model.zip").is_file() and (sac / "vecnormalize.pkl").is_file()
+    sac_lag = tmp_path / "sac_lag_0"
+    _run("train.py", "--algo", "sac_lag", "--n-timesteps", "24", "--n-envs", "1", "--hp", "learning_starts=8",
+         "batch_size=8", "lambda_update_interval=2", "--run-dir", str(sac_lag), "--quiet", *SHORT)
+    assert len(list(csv.DictReader((sac_lag / "lagrange.csv").open()))) > 0
     adv = tmp_path / "ppo_adversary_0"
     _run("train.py", "--algo", "ppo", "--env", "railwind/AdversarialWind-v0", "--n-timesteps", "16",
          "--n-envs", "1", "--hp", "n_steps=8", "batch_size=8", "n_epochs=1", "--run-dir", str(adv),
