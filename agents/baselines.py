@@ -29,15 +29,11 @@ from agents.common import (
     CWCAdvisory,
     FixedSpeedPolicy,
     LineSpeedPolicy,
-    _obs_index,
     speed_action,
 )
 
 RULE_NAMES = ("line_speed", "fixed_<km/h>", "cwc", "cwc_m<margin>", "tuned_rule", "hold_always", "oracle")
 TUNED_DIR = AGENTS_DIR / "data"
-
-# Direction bands of the tuned rule: |angle - 90 deg| (0: pure cross-wind) [deg], upper edges.
-BAND_EDGES_DEG = (15.0, 45.0, 90.0)
 
 
 def env_slug(env_id: str | None) -> str:
@@ -64,11 +60,14 @@ def build_rule(name: str, env_id: str | None = None, level: int | None = None):
     for prefix in ("fixed_", "fixed:"):
         if name.startswith(prefix):
             return FixedSpeedPolicy(_float_suffix(name, prefix))
-    if name == "cwc":
-        return CWCAdvisory()
-    for prefix in ("cwc_m", "cwc:"):
-        if name.startswith(prefix):
-            return CWCAdvisory(margin=_float_suffix(name, prefix))
+    if name == "cwc" or name.startswith(("cwc_m", "cwc:")):
+        margin = (
+            0.0 if name == "cwc" else _float_suffix(name, "cwc_m" if name.startswith("cwc_m") else "cwc:")
+        )
+        return V1CWC(margin) if _is_v1(env_id) else CWCAdvisory(margin=margin)
+    if name.startswith("tuned:"):  # tuned:<source>:<m1>,<m2>,... (a candidate of tune_rule.py)
+        _, source, ms = name.split(":", 2)
+        return TunedRule([float(m) for m in ms.split(",")], source)
     if name == "tuned_rule":
         path = tuned_rule_path(env_id, level)
         if not path.is_file():
@@ -87,25 +86,90 @@ def build_rule(name: str, env_id: str | None = None, level: int | None = None):
     )
 
 
-def information_wind_ms(obs: np.ndarray, env: gym.Env, source: str) -> float:
-    """The wind [m/s] a rule reads at this level: ``forecast`` (level 1's warning channel),
-    ``gust`` (the anemometer's 3-s gust) or ``mean`` (the anemometer's mean)."""
+def _is_v1(env_id: str | None) -> bool:
+    return bool(env_id) and "SpeedAdvisory" in env_id and not env_id.endswith("-v0")
+
+
+def _first_step(obs: np.ndarray, env: gym.Env) -> bool:
+    names = env.unwrapped.observation_names
+    return "time_fraction" in names and float(obs[names.index("time_fraction")]) == 0.0
+
+
+class LatchedRule:
+    """A v1 rule posted once per episode: decided from the first observation and kept for the
+    passage (a speed restriction is not changed under a running train; railwind.envs.rules).
+    Subclasses implement :meth:`decide_kmh` (km/h, or None: hold)."""
+
+    def __init__(self) -> None:
+        self._posted: float | None = None
+        self._decided = False
+
+    def begin_episode(self, seed: int, env: gym.Env) -> None:
+        self._decided = False
+
+    def advised_speed_ms(self, obs: np.ndarray, env: gym.Env) -> float | None:
+        if not self._decided or _first_step(obs, env):
+            self._posted = self.decide_kmh(first_observation(obs, env))
+            self._decided = True
+        return None if self._posted is None else self._posted / 3.6
+
+    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        return speed_action(env, self.advised_speed_ms(obs, env))
+
+    def decide_kmh(self, first: dict[str, Any]) -> float | None:
+        raise NotImplementedError
+
+
+def first_observation(obs: np.ndarray, env: gym.Env) -> dict[str, Any]:
+    """What a rule reads from a v1 observation: the anemometer's mean and gust [m/s], the
+    forecast's cross-wind [m/s] (NaN without the forecast block), the wind direction [deg]
+    relative to the track at the train (on the approach: the route's initial heading) and
+    the load."""
     from railwind.envs.speed_advisory import WIND_SCALE_MS
 
     names = env.unwrapped.observation_names
-    key = {"forecast": "forecast_max", "gust": "wind_gust", "mean": "wind_mean"}[source]
-    if key not in names:
-        raise KeyError(f"the env observes no {key!r} (needed by a rule on the {source}); it has {names}")
-    return float(obs[names.index(key)]) * WIND_SCALE_MS
+
+    def get(key: str) -> float:
+        return float(obs[names.index(key)]) if key in names else math.nan
+
+    return {
+        "wind_mean_ms": get("wind_mean") * WIND_SCALE_MS,
+        "wind_gust_ms": get("wind_gust") * WIND_SCALE_MS,
+        "forecast_ms": get("forecast_crosswind") * WIND_SCALE_MS,
+        "direction_deg": math.degrees(math.atan2(get("wind_dir_sin"), get("wind_dir_cos"))),
+        "load": "loaded" if get("loaded") > 0.5 else "empty",
+    }
 
 
-class TunedRule(CWCAdvisory):
-    """The CWC rule on a level's information with one wind margin per direction band.
+class V1CWC(LatchedRule):
+    """The v1 CWC rule with a wind margin (:class:`railwind.envs.rules.CWCRule`, its committed
+    table): the highest grid speed with U_crit(V, theta, load) >= (1 + margin) U_mean, else hold."""
 
-    Advises the highest V with U_crit(V, theta) >= (1 + m_b) U_info, with U_info the wind of
-    ``source`` (:func:`information_wind_ms`) and m_b the margin of the band of
-    |theta - 90 deg| (:data:`BAND_EDGES_DEG`). Fitted by ``agents/tune_rule.py``.
+    def __init__(self, margin: float = 0.0, table: str | Path | None = None) -> None:
+        from railwind.envs.rules import CWCRule
+
+        super().__init__()
+        self.rule = CWCRule(table, margin=margin)
+
+    def decide_kmh(self, first: dict[str, Any]) -> float | None:
+        return self.rule.restriction_kmh(first["wind_mean_ms"], first["direction_deg"], first["load"])
+
+
+SOURCES = ("mean", "gust", "forecast")
+
+
+class TunedRule(LatchedRule):
+    """The CWC rule on a level's information, one wind margin per direction band and load.
+
+    Posts the highest grid speed V with U_crit(V, theta, load) >= (1 + m) U_info, else holds;
+    m = ``margins[2 * load_index + band]`` (load 0 empty, 1 loaded; band 0 for abs(abs(theta)
+    - 90) < 15 deg, else 1) and U_info the wind of ``source``: ``mean`` (anemometer, levels 0
+    and 2), ``gust`` (its 3-s gust), ``forecast`` (level 1: the warning channel's peak
+    cross-wind of the next T_f over abs(sin theta), a wind speed as the curve's). Fitted by
+    ``agents/tune_rule.py`` on training seeds.
     """
+
+    N_MARGINS = 4
 
     def __init__(
         self,
@@ -114,30 +178,41 @@ class TunedRule(CWCAdvisory):
         table: str | Path | None = None,
         meta: dict[str, Any] | None = None,
     ) -> None:
-        super().__init__(**({"table": table} if table else {}))
-        if len(margins) != len(BAND_EDGES_DEG):
-            raise ValueError(f"margins={margins!r}: one per band {BAND_EDGES_DEG} expected")
+        from railwind.envs.rules import CWCRule
+
+        super().__init__()
+        if len(margins) != self.N_MARGINS:
+            raise ValueError(f"margins={margins!r}: {self.N_MARGINS} expected (2 bands x 2 loads)")
+        if source not in SOURCES:
+            raise ValueError(f"source={source!r} is not one of {', '.join(SOURCES)}")
         self.margins = [float(m) for m in margins]
         self.source = source
+        self.rule = CWCRule(table, margin=0.0)
         self.meta = dict(meta or {})
 
     @classmethod
     def load(cls, path: str | Path) -> TunedRule:
         d = json.loads(Path(path).read_text("utf-8"))
-        return cls(d["margins"], d.get("source", "mean"), d.get("table"), d)
+        return cls(d["margins"], d["source"], d.get("table"), d)
 
-    def band(self, angle_deg: float) -> int:
-        off = abs(angle_deg - 90.0)
-        return int(min(np.searchsorted(BAND_EDGES_DEG, off, side="left"), len(BAND_EDGES_DEG) - 1))
+    def info_wind_ms(self, first: dict[str, Any]) -> float:
+        if self.source == "forecast":
+            s = abs(math.sin(math.radians(first["direction_deg"])))
+            return first["forecast_ms"] / max(s, 0.5)
+        return first["wind_mean_ms"] if self.source == "mean" else first["wind_gust_ms"]
 
-    def advised_speed_ms(self, obs: np.ndarray, env: gym.Env) -> float:
-        wind = information_wind_ms(obs, env, self.source)
-        cos_t = float(obs[_obs_index(env, "wind_dir_cos")])
-        sin_t = float(obs[_obs_index(env, "wind_dir_sin")])
-        angle = math.degrees(math.atan2(abs(sin_t), cos_t))
-        self.margin = self.margins[self.band(angle)]
-        v = self.advised_speed_kmh(wind, angle)
-        return v / 3.6 if math.isfinite(v) else 1e9
+    def margin_for(self, first: dict[str, Any]) -> float:
+        band = 0 if abs(abs(first["direction_deg"]) - 90.0) < 15.0 else 1
+        return self.margins[2 * (first["load"] == "loaded") + band]
+
+    def decide_kmh(self, first: dict[str, Any]) -> float | None:
+        u = self.info_wind_ms(first)
+        if not math.isfinite(u):
+            raise KeyError(f"tuned_rule on {self.source!r}: the observation has no such wind")
+        rule = self.rule
+        need = (1.0 + self.margin_for(first)) * max(u, 0.0)
+        ok = np.flatnonzero(rule.u_crit_at(first["direction_deg"], first["load"]) >= need)
+        return float(rule.speeds[ok[-1]]) if ok.size else None
 
 
 class HoldAlways:

@@ -140,13 +140,16 @@ class TargetSpeedWrapper(gym.Wrapper):
         if mode == "residual":
             from agents.baselines import build_rule
 
-            self.rule = build_rule(str(residual_rule), env_id=inner.spec.id if inner.spec else None)
+            spec = inner.spec.id if inner.spec else None
+            self.rule = build_rule(str(residual_rule), env_id=spec, level=inner.config.get("level"))
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._obs: np.ndarray | None = None
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
         self._obs = obs
+        if self.rule is not None and hasattr(self.rule, "begin_episode"):
+            self.rule.begin_episode(kwargs.get("seed"), self)  # a latched rule decides anew
         return obs, info
 
     def step(self, action: Any):
