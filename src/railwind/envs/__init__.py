@@ -1,8 +1,7 @@
 """Gymnasium environments: ``railwind/SpeedAdvisory-v0`` and ``railwind/AdversarialWind-v0``.
 
-Importing this package does not import gymnasium (so ``import railwind`` stays light); it
-registers the environments with gymnasium when gymnasium is, or gets, imported
-(:mod:`railwind.envs._hook`). The classes load lazily::
+``import railwind`` registers the environments with gymnasium when gymnasium is installed
+(:mod:`railwind.envs.registration`). The classes load lazily::
 
     import gymnasium as gym
     import railwind.envs  # or just `import railwind`
@@ -15,10 +14,12 @@ Scenario files (route and config) live in the repository's top-level ``envs/`` d
 
 from __future__ import annotations
 
-from railwind.envs import _hook
+from railwind.envs import registration as _registration
 
 __all__ = [
     "SpeedAdvisoryEnv",
+    "SpeedAdvisoryV1Env",
+    "hindsight_oracle",
     "AdversarialWindEnv",
     "AdversarialWindWrapper",
     "ProtagonistWrapper",
@@ -32,6 +33,8 @@ __all__ = [
 _LAZY = {
     "SpeedAdvisoryEnv": "railwind.envs.speed_advisory",
     "load_scenario": "railwind.envs.speed_advisory",
+    "SpeedAdvisoryV1Env": "railwind.envs.speed_advisory_v1",
+    "hindsight_oracle": "railwind.envs.oracle",
     "AdversarialWindEnv": "railwind.envs.adversarial_wind",
     "AdversarialWindWrapper": "railwind.envs.adversarial_wind",
     "ProtagonistWrapper": "railwind.envs.adversarial_wind",
@@ -40,8 +43,7 @@ _LAZY = {
     "load_route": "railwind.envs.route",
 }
 
-register_envs = _hook.register_envs
-_hook.install()
+register_envs = _registration.register_envs
 
 
 def __getattr__(name: str):
