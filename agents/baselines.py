@@ -227,26 +227,34 @@ class HoldAlways:
 
 class OraclePolicy:
     """The hindsight oracle: per seed, the fastest constant advised speed (or the hold) that
-    stays under 0.8 (:func:`railwind.envs.hindsight_oracle`); the unsafe seeds get its
-    best-rated action."""
+    stays under 0.8 (:func:`railwind.envs.hindsight_oracle`, ``search="fastest"``, which
+    gives the same best action as the full search); a seed with no safe action gets the top
+    speed (it violates whatever it does)."""
 
     def __init__(self, env_id: str | None, level: int | None) -> None:
+        if not _is_v1(env_id):
+            raise ValueError(f"oracle: {env_id!r} has no hindsight oracle (SpeedAdvisory-v1 has)")
         self.env_id, self.level = env_id, level
-        self.table: dict[int, Any] = {}
-        self.current: Any = None
-        self.make_kwargs: dict[str, Any] = {}
+        self.table: dict[int, str] = {}
+        self.current = "none"
+        self.config: dict[str, Any] = {} if level is None else {"level": int(level)}
+
+    def configure(self, config: dict[str, Any]) -> None:
+        """The env config of the evaluation (the oracle replays the same episodes)."""
+        self.config = dict(config)
 
     def begin_episode(self, seed: int, env: gym.Env) -> None:
         from railwind.envs import hindsight_oracle
 
         if seed not in self.table:
-            df = hindsight_oracle(self.env_id, [seed], **self.make_kwargs)
-            self.table[seed] = df.iloc[0]["best_action"]
+            cfg = {**self.config, "terminate_on_violation": True}
+            df = hindsight_oracle(self.env_id, [seed], search="fastest", config=cfg)
+            self.table[seed] = str(df.iloc[0]["best_action"])
         self.current = self.table[seed]
 
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
         if self.current == "hold":
             return speed_action(env, None)
-        if self.current == "none":  # no safe action: the fastest grid speed (all violate)
+        if self.current == "none":
             return np.ones(1, dtype=np.float32)
         return speed_action(env, float(self.current) / 3.6)

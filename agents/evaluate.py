@@ -124,6 +124,8 @@ def run_episodes(
     policy = None if spec == "random_gust" else _cached_policy(spec, env_id, level)
     if hasattr(policy, "check_env"):
         policy.check_env(env)
+    if hasattr(policy, "configure"):
+        policy.configure(config)
     rows = []
     for seed in seeds:
         if spec == "random_gust":

@@ -48,3 +48,49 @@ railwind/SpeedAdvisory-v0:
     kd: 0.0
     lambda_max: 200.0
     window: 200                    # finished episodes in J_c (~10 rollouts)
+
+# SpeedAdvisory-v1 (issue 10): the action is the advised speed itself (the env has its own
+# ATO/ATP and the hold); the cost is the env's chance cost. Training oversamples strong winds
+# (wind_climate uniform on [0, 14] m/s) and J_c weights each episode by its importance weight,
+# so lambda answers to the Weibull climate's violation probability; evaluation runs on the
+# Weibull climate (env_config only).
+railwind/SpeedAdvisory-v1:
+  level: 1
+  env_config: {}
+  train_env_config:
+    wind_climate: uniform
+  wrapper_kwargs:
+    mode: residual                 # V = V_rule (1 + 0.3 a): a = 0 is the rule, which holds itself
+    residual_rule: cwc_m0.1
+    residual_scale: 0.3
+  n_envs: 4
+  n_timesteps: 100000
+  policy: MlpPolicy
+  normalize:
+    norm_obs: true
+    norm_reward: true
+    gamma: 0.99
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99                      # the return is -(trip time) / 1 min: little discounting
+  gae_lambda: 0.95
+  learning_rate: 3.0e-4
+  ent_coef: 0.0
+  clip_range: 0.2
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -1.5
+  cost_limit: 0.01
+  cost_gamma: 1.0
+  cost_gae_lambda: 0.95
+  cost_net_arch: [64, 64]
+  cost_learning_rate: 1.0e-3
+  lagrangian:
+    method: pid
+    lambda_init: 5.0
+    kp: 20.0
+    ki: 5.0
+    kd: 0.0
+    lambda_max: 200.0
+    window: 200

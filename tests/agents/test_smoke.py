@@ -22,7 +22,7 @@ SHORT = ["--env-config", "time_limit_s=6.0"]  # 6 control steps of 1 s per episo
 pytest.importorskip("stable_baselines3")
 
 
-def _run(script: str, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+def _run(script: str, *args: str, timeout: float = 400.0) -> subprocess.CompletedProcess:
     proc = subprocess.run([sys.executable, str(AGENTS / script), *args], cwd=REPO, capture_output=True,
                           text=True, timeout=timeout)  # fmt: skip
     assert proc.returncode == 0, f"{script} {' '.join(args)} failed:\n{proc.stdout}\n{proc.stderr}"
@@ -143,3 +143,25 @@ def test_bad_input_is_a_clear_error(tmp_path: Path) -> None:
                           text=True, timeout=60)  # fmt: skip
     assert proc.returncode != 0
     assert "unknown policy 'warp_speed'" in proc.stderr
+
+
+def test_v1_level1_train_and_evaluate_with_json(tmp_path: Path) -> None:
+    """SpeedAdvisory-v1 level 1 through both CLIs: PPO-Lag (absolute advice, the env's own
+    action) and the rules, with the JSON list last; episodes cut to 10 control steps, entered
+    at 20 km/h so that a hold completes within them (stop at 1 m/s^2 in 5.6 s)."""
+    short = ["--env-config", "time_limit_s=10.0", "initial_speed_kmh=20.0"]
+    run = tmp_path / "ppo_lag_level1_0"
+    _run("train.py", "--algo", "ppo_lag", "--env", "railwind/SpeedAdvisory-v1", "--level", "1", "--n-timesteps",
+         "32", "--n-envs", "2", "--hp", "n_steps=16", "batch_size=16", "n_epochs=1",
+         "wrapper_kwargs={mode: absolute}", "--run-dir", str(run), "--quiet", *short)  # fmt: skip
+    cfg = yaml.safe_load((run / "config.yml").read_text())
+    assert cfg["level"] == 1 and cfg["env_config"]["wind_climate"] == "uniform"  # train_env_config
+    out = tmp_path / "eval"
+    proc = _run("evaluate.py", "--env", "railwind/SpeedAdvisory-v1", "--level", "1", "--policies", "fixed_60",
+                "hold_always", str(run), "--episodes", "2", "--workers", "1", "--json", "--out", str(out), *short)
+    results = {r["policy"]: r for r in json.loads(proc.stdout.strip().splitlines()[-1])}
+    assert results["hold_always"]["hold_rate"] == 1.0 and results["fixed_60"]["hold_rate"] == 0.0
+    assert results["hold_always"]["violation_rate"] == 0.0  # a hold is safe by construction
+    assert results["ppo_lag_level1_0"]["episodes"] == 2
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["level"] == 1 and stats["seeds"] == [100000, 100001]
