@@ -117,6 +117,8 @@ def by_wind(frame):
     """Violation rate, mean speed and trip time per policy and mean-wind bin."""
     import pandas as pd
 
+    if "held" not in frame:  # evaluations from before holds existed (v0)
+        frame = frame.assign(held=False)
     bins = pd.cut(frame["wind_mean_ms"], WIND_BINS_MS, right=False)
     g = frame.assign(wind_bin=bins.astype(str)).groupby(["policy", "wind_bin"], sort=False, observed=True)
     return g.agg(
