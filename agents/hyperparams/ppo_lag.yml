@@ -61,7 +61,7 @@ railwind/SpeedAdvisory-v1:
     wind_climate: uniform
   wrapper_kwargs:
     mode: residual                 # V = V_rule (1 + 0.3 a): a = 0 is the rule, which holds itself
-    residual_rule: cwc_m0.1
+    residual_rule: cwc_m0.3
     residual_scale: 0.3
   n_envs: 4
   n_timesteps: 100000

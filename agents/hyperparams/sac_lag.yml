@@ -47,7 +47,7 @@ railwind/SpeedAdvisory-v1:
     wind_climate: uniform
   wrapper_kwargs:
     mode: residual
-    residual_rule: cwc_m0.1
+    residual_rule: cwc_m0.3
     residual_scale: 0.3
   n_envs: 2
   n_timesteps: 50000

@@ -102,12 +102,14 @@ def test_evaluate_json_is_the_last_line(ppo_lag_run: Path, tmp_path: Path) -> No
     for r in results:
         assert set(r) == {"policy", "episodes", "violation_rate", "violation_ci95", "mean_speed_kmh",
                           "trip_time_s", "hold_rate"}  # fmt: skip
-        assert r["episodes"] == 3 and 0.0 <= r["violation_ci95"][0] <= r["violation_rate"] <= r["violation_ci95"][1]
+        lo, hi = r["violation_ci95"]
+        assert r["episodes"] == 3 and 0.0 <= lo <= r["violation_rate"] <= hi
     stats = json.loads((out / "stats.json").read_text())
     assert {p["policy"] for p in stats["paired"]} == {"cwc_m0.3", "ppo_lag_0"}  # against fixed_60
     assert (out / "figures" / "pareto.png").is_file() and (out / "by_wind.csv").is_file()
     # the residual model at a = 0 is its rule: at worst a fraction of the rule's speed away
-    assert abs(results[2]["mean_speed_kmh"] - results[1]["mean_speed_kmh"]) < 0.3 * results[1]["mean_speed_kmh"]
+    rule_speed = results[1]["mean_speed_kmh"]
+    assert abs(results[2]["mean_speed_kmh"] - rule_speed) < 0.3 * rule_speed
 
 
 def test_evaluation_refuses_training_seeds(tmp_path: Path) -> None:
@@ -151,14 +153,15 @@ def test_v1_level1_train_and_evaluate_with_json(tmp_path: Path) -> None:
     at 20 km/h so that a hold completes within them (stop at 1 m/s^2 in 5.6 s)."""
     short = ["--env-config", "time_limit_s=10.0", "initial_speed_kmh=20.0"]
     run = tmp_path / "ppo_lag_level1_0"
-    _run("train.py", "--algo", "ppo_lag", "--env", "railwind/SpeedAdvisory-v1", "--level", "1", "--n-timesteps",
-         "32", "--n-envs", "2", "--hp", "n_steps=16", "batch_size=16", "n_epochs=1",
+    _run("train.py", "--algo", "ppo_lag", "--env", "railwind/SpeedAdvisory-v1", "--level", "1",
+         "--n-timesteps", "32", "--n-envs", "2", "--hp", "n_steps=16", "batch_size=16", "n_epochs=1",
          "wrapper_kwargs={mode: absolute}", "--run-dir", str(run), "--quiet", *short)  # fmt: skip
     cfg = yaml.safe_load((run / "config.yml").read_text())
     assert cfg["level"] == 1 and cfg["env_config"]["wind_climate"] == "uniform"  # train_env_config
     out = tmp_path / "eval"
-    proc = _run("evaluate.py", "--env", "railwind/SpeedAdvisory-v1", "--level", "1", "--policies", "fixed_60",
-                "hold_always", str(run), "--episodes", "2", "--workers", "1", "--json", "--out", str(out), *short)
+    proc = _run("evaluate.py", "--env", "railwind/SpeedAdvisory-v1", "--level", "1", "--policies",
+                "fixed_60", "hold_always", str(run), "--episodes", "2", "--workers", "1", "--json", "--out",
+                str(out), *short)  # fmt: skip
     results = {r["policy"]: r for r in json.loads(proc.stdout.strip().splitlines()[-1])}
     assert results["hold_always"]["hold_rate"] == 1.0 and results["fixed_60"]["hold_rate"] == 0.0
     assert results["hold_always"]["violation_rate"] == 0.0  # a hold is safe by construction
