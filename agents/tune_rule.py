@@ -95,6 +95,8 @@ class OutcomeCache:
                 "violated": bool(run["violated"]) or run["outcome"] not in ("arrived", "held"),
                 "trip_time_s": float(run["trip_time_s"]),
             }
+            if self.replays % 25 == 0:
+                self.save()  # the replays are the expensive part: keep them on an interrupt
         return self.rows[key]
 
     def save(self) -> None:
@@ -145,6 +147,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--popsize", type=int, default=8)
     p.add_argument("--maxiter", type=int, default=20)
     p.add_argument("--seed", type=int, default=1, help="CMA-ES seed")
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=None,
+        help="stop after the generation that passes this wall time (keeps the best so far)",
+    )
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
     source = a.source or SOURCE_BY_LEVEL[a.level]
@@ -161,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         a.sigma0,
         {"bounds": [-0.8, 2.0], "popsize": a.popsize, "maxiter": a.maxiter, "seed": a.seed, "verbose": -9},
     )
-    while not es.stop():
+    while not es.stop() and (a.max_seconds is None or time.perf_counter() - t0 < a.max_seconds):
         xs = es.ask()
         es.tell(xs, [objective(x) for x in xs])
         cache.save()  # an interrupted fit keeps its replays
@@ -185,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         "train_mean_speed_kmh": speed,
         "train_seeds": [seeds[0], seeds[-1]],
         "cma_evaluations": int(es.result.evaluations),
+        "cma_iterations": int(es.countiter),
         "replays": len(cache.rows),
         "wall_s": round(time.perf_counter() - t0, 1),
         "command": "python agents/tune_rule.py " + " ".join(shlex.quote(x) for x in sys.argv[1:]),
