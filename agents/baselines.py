@@ -86,18 +86,6 @@ def build_rule(name: str, env_id: str | None = None, level: int | None = None):
     )
 
 
-V1_CWC_FALLBACK = AGENTS_DIR / "data" / "cwc_speed_advisory_v1.csv"
-
-
-def v1_cwc_table() -> Path:
-    """The v1 CWC table: the package's (``railwind.envs.rules.DEFAULT_CWC_TABLE``) where it
-    exists, else this folder's copy of the same study (``benchmarks/v1_task_study.py cwc``,
-    both loads, 964 episodes; see ``data/cwc_speed_advisory_v1.command.txt``)."""
-    from railwind.envs.rules import DEFAULT_CWC_TABLE
-
-    return Path(DEFAULT_CWC_TABLE) if Path(DEFAULT_CWC_TABLE).is_file() else V1_CWC_FALLBACK
-
-
 def _is_v1(env_id: str | None) -> bool:
     return bool(env_id) and "SpeedAdvisory" in env_id and not env_id.endswith("-v0")
 
@@ -161,7 +149,7 @@ class V1CWC(LatchedRule):
         from railwind.envs.rules import CWCRule
 
         super().__init__()
-        self.rule = CWCRule(table or v1_cwc_table(), margin=margin)
+        self.rule = CWCRule(table, margin=margin)
 
     def decide_kmh(self, first: dict[str, Any]) -> float | None:
         return self.rule.restriction_kmh(first["wind_mean_ms"], first["direction_deg"], first["load"])
@@ -199,7 +187,7 @@ class TunedRule(LatchedRule):
             raise ValueError(f"source={source!r} is not one of {', '.join(SOURCES)}")
         self.margins = [float(m) for m in margins]
         self.source = source
-        self.rule = CWCRule(table or v1_cwc_table(), margin=0.0)
+        self.rule = CWCRule(table, margin=0.0)
         self.meta = dict(meta or {})
 
     @classmethod
