@@ -168,9 +168,9 @@ def _episode_row(
     maxima = {f"max_{k}": float(info[f"max_{k}"]) for k in INDEX_KEYS}
     worst = max(maxima.values())
     outcome = str(info["outcome"])
-    if "trip_time_s" in info:
+    if outcome in ("arrived", "held"):  # v1: its trip time (a hold's with its delay)
         trip = float(info["trip_time_s"])
-    else:
+    else:  # v0's end of route; any other outcome did not finish (v1's trip_time_s is the time so far)
         trip = float(info["t_s"]) if outcome == "end_of_route" else math.nan
     held = held or outcome == "held"
     if math.isfinite(trip) and trip > 0.0:
