@@ -34,7 +34,10 @@ ENV_IDS: dict[str, str] = {
 ENV_KWARGS: dict[str, dict] = {f"railwind/SpeedAdvisoryL{n}-v1": {"level": n} for n in range(3)}
 
 #: id -> entry point of a native vector env (``gymnasium.make_vec(..., "vector_entry_point")``)
-VECTOR_ENTRY_POINTS: dict[str, str] = {}
+VECTOR_ENTRY_POINTS: dict[str, str] = {
+    name: "railwind.envs.vector:SpeedAdvisoryV1VectorEnv"
+    for name in ("railwind/SpeedAdvisory-v1", *(f"railwind/SpeedAdvisoryL{n}-v1" for n in range(3)))
+}
 
 _lock = threading.Lock()
 

@@ -14,7 +14,7 @@ import dataclasses
 import math
 import tomllib
 from importlib import resources
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -182,6 +182,21 @@ def truncated_weibull_pdf(u_ms: float, scale_ms: float, shape: float, u_max_ms: 
     if not 0.0 <= u_ms <= u_max_ms:
         return 0.0
     return (k / c) * (u_ms / c) ** (k - 1.0) * math.exp(-((u_ms / c) ** k)) / mass
+
+
+class StepPlan(NamedTuple):
+    """One control step's inputs to the physics (:meth:`SpeedAdvisoryV1Env._before_physics`)."""
+
+    integrate: bool  # False: the train is stopping below V_min (kinematics only)
+    v_run: float  # [m/s] the step's constant speed
+    kappa: float  # [1/m]
+    cant: float  # [rad]
+    accel: float  # [m/s^2] the commanded acceleration
+    v1: float  # [m/s] the speed at the end of the step
+    s0: float  # [m]
+    t0: float  # [s]
+    peak: float  # [m/s] the largest acting wind of the step
+    clipped: bool  # the action was clipped to the action space
 
 
 class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
@@ -566,6 +581,15 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         return WindInput(t_first, WIND_DT_S, along, vertical, self._wind_angle), float(along.max())
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        plan = self._before_physics(action)
+        chunk = None
+        if plan.integrate:
+            chunk = self.sim.advance(self._n_sub, plan.v_run, plan.kappa, plan.cant, record_state=False)
+        return self._after_physics(plan, chunk)
+
+    def _before_physics(self, action: Any) -> StepPlan:
+        """The control step up to the physics: the speed command and the step's track and wind
+        inputs (set on ``self.sim``). A vector env batches the physics of many such plans."""
         if self._needs_reset or self.sim is None:
             raise gym.error.ResetNeeded("call reset() before step() (and after an episode has ended)")
         u, clipped = self._action_value(action)
@@ -581,9 +605,15 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         kappa, cant, _, heading = self.route.at(s0)
         sim.wind, peak = self._wind_input(t0, s0, v_run, heading)
         sim.wind_to = self._wind_side
+        return StepPlan(v_run >= V_MIN_MS, v_run, kappa, cant, accel, v1, s0, t0, peak, clipped)
+
+    def _after_physics(self, plan: StepPlan, chunk: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """The control step after the physics: ``chunk`` is the result of
+        ``self.sim.advance(n_substeps, plan.v_run, plan.kappa, plan.cant, record_state=False)``
+        (None when ``plan.integrate`` is False)."""
+        sim, dt = self.sim, self.config["control_dt_s"]
         status = 0
-        if v_run >= V_MIN_MS:
-            chunk = sim.advance(self._n_sub, v_run, kappa, cant, record_state=False)
+        if plan.integrate:
             status = chunk.status
             self._last_wheel, self._last_aero = chunk.wheel[-1], chunk.aero[-1]
             idx = self._stream.update(chunk.wheel, 1) if chunk.wheel.shape[0] > 1 else None
@@ -591,13 +621,13 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         else:
             # the last metres of a hold, on sheltered track: not integrated (below V_min the
             # creep dynamics are stiff); the train stops where kinematics puts it
-            if peak > 0.0:
+            if plan.peak > 0.0:
                 raise RuntimeError("a stopping train met wind: the hold margin is too small")
-            sim.t_s = t0 + self._n_sub * sim.dt_s
-            sim.s_m = s0 + v_run * dt
+            sim.t_s = plan.t0 + self._n_sub * sim.dt_s
+            sim.s_m = plan.s0 + plan.v_run * dt
         self._steps += 1
-        self._accel, self._speed = accel, v1
-        return self._finish_step(status, clipped)
+        self._accel, self._speed = plan.accel, plan.v1
+        return self._finish_step(status, plan.clipped)
 
     def _finish_step(self, status: int, clipped: bool) -> tuple[np.ndarray, float, bool, bool, dict]:
         c, sim = self.config, self.sim

@@ -1,0 +1,224 @@
+"""Native vector env of ``railwind/SpeedAdvisory-v1``: the physics of all envs in one batched call.
+
+``gymnasium.make_vec("railwind/SpeedAdvisory-v1", num_envs=N,
+vectorization_mode="vector_entry_point")`` builds a :class:`SpeedAdvisoryV1VectorEnv`. It holds N
+:class:`~railwind.envs.speed_advisory_v1.SpeedAdvisoryV1Env` objects (one process, no workers)
+and steps them as the single env does, split in three: each env's Python "before physics"
+(speed command, track and wind inputs), one :class:`~railwind.physics.batched.BatchSimulator`
+call for all envs whose train is integrated this step (the kernel releases the GIL and runs its
+blocks of 8 vehicles on ``threads`` threads), and each env's "after physics" (index stream,
+cost, reward, observation). The batch lanes are bit-identical to ``Simulator.advance``, so every
+env of the vector gives the same bits as a single env with the same seed.
+
+**Autoreset.** Gymnasium 1.x ``NEXT_STEP`` by default (``metadata["autoreset_mode"]``): the step
+that ends an episode returns its last observation; the next ``step`` of that env ignores its
+action, resets it and returns the reset observation with reward 0 and terminated = truncated =
+False (as :class:`gymnasium.vector.SyncVectorEnv`). ``autoreset_mode="same_step"`` resets in the
+step that ends the episode and puts the last observation and info in ``info["final_obs"]`` and
+``info["final_info"]`` (used by the SB3 adapter :mod:`railwind.envs.sb3_vec`).
+
+**Seeds.** ``reset(seed=s)`` seeds env i with ``s + i``; ``reset(seed=[s0, s1, ...])`` one seed
+each; ``reset(options={"reset_mask": mask})`` resets the masked envs only. Infos are a dict of
+arrays with ``_key`` masks (``VectorEnv._add_info``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from railwind.envs.speed_advisory_v1 import SpeedAdvisoryV1Env
+from railwind.errors import ParameterError
+
+__all__ = ["SpeedAdvisoryV1VectorEnv"]
+
+_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+
+
+class SpeedAdvisoryV1VectorEnv(VectorEnv):
+    """N ``SpeedAdvisory-v1`` envs whose physics runs in one batched kernel call per step.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of envs (vehicles).
+    config : dict, optional
+        The config of every env (keys of ``SpeedAdvisoryV1Env.default_config()``).
+    per_env : sequence of dict, optional
+        ``num_envs`` dicts of config keys that differ between envs (for example ``level`` or
+        ``wind_speed_ms``). All envs must share the observation and action spaces, the control
+        and physics time steps and the aerodynamic table.
+    autoreset_mode : {"next_step", "same_step"} or gymnasium.vector.AutoresetMode
+        Gymnasium's autoreset mode (default ``NEXT_STEP``).
+    threads : int, optional
+        Kernel threads (default: the CPU count, at most one per block of 8 envs).
+    render_mode : str, optional
+        Each env's render mode; :meth:`render` returns a tuple of the envs' renders.
+    **kwargs
+        Config keys of every env, as for ``gymnasium.make``.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        config: dict[str, Any] | None = None,
+        per_env: Sequence[dict[str, Any]] | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        threads: int | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ParameterError(f"num_envs={num_envs!r} is not allowed; use an integer >= 1")
+        if per_env is not None and len(per_env) != num_envs:
+            raise ParameterError(f"per_env has {len(per_env)} entries; it needs num_envs={num_envs}")
+        mode = (
+            _MODES.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        )
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ParameterError(
+                f"autoreset_mode={autoreset_mode!r} is not allowed; use 'next_step' or 'same_step'"
+            )
+        self.envs = [
+            SpeedAdvisoryV1Env(
+                config, render_mode=render_mode, **{**kwargs, **(per_env[i] if per_env else {})}
+            )
+            for i in range(num_envs)
+        ]
+        self._check_compatible()
+        e0 = self.envs[0]
+        self.num_envs = num_envs
+        self.autoreset_mode = mode
+        self.threads = threads
+        self.render_mode = render_mode
+        self.metadata = {**e0.metadata, "autoreset_mode": mode}
+        self.single_observation_space = e0.observation_space
+        self.single_action_space = e0.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._obs = np.zeros(self.observation_space.shape, dtype=self.observation_space.dtype)
+        self._rewards = np.zeros(num_envs, dtype=np.float64)
+        self._terminations = np.zeros(num_envs, dtype=np.bool_)
+        self._truncations = np.zeros(num_envs, dtype=np.bool_)
+        self._autoreset = np.zeros(num_envs, dtype=np.bool_)
+        self._batch = None
+        self._batch_key: tuple = ()
+
+    def _check_compatible(self) -> None:
+        e0 = self.envs[0]
+        for i, e in enumerate(self.envs[1:], start=1):
+            for what, a, b in (
+                ("observation space", e.observation_space, e0.observation_space),
+                ("control_dt_s", e.config["control_dt_s"], e0.config["control_dt_s"]),
+                ("physics_dt_s", e.config["physics_dt_s"], e0.config["physics_dt_s"]),
+                ("aero_table", e.config["aero_table"], e0.config["aero_table"]),
+            ):
+                if a != b:
+                    raise ParameterError(
+                        f"per_env[{i}] gives {what}={a!r}, env 0 has {b!r}; one batch shares it"
+                    )
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env (or those of ``options["reset_mask"]``); ``seed`` int: env i gets
+        ``seed + i``; a list: one seed per env."""
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ParameterError(f"seed has {len(seeds)} entries; a list needs num_envs={n}")
+        options = dict(options) if options else {}
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=np.bool_)
+        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,)):
+            raise ParameterError(f"options['reset_mask'] must be a bool array of shape ({n},), got {mask!r}")
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            self._obs[i], info = self.envs[i].reset(seed=seeds[i], options=options or None)
+            infos = self._add_info(infos, info, int(i))
+        self._terminations[mask] = self._truncations[mask] = self._autoreset[mask] = False
+        return self._obs.copy(), infos
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One control step of every env; the physics of all integrated trains in one call."""
+        actions = np.asarray(actions)
+        if actions.shape[:1] != (self.num_envs,):
+            raise ParameterError(f"actions of shape {actions.shape} do not match num_envs={self.num_envs}")
+        plans: list[Any] = [None] * self.num_envs
+        reset_infos: dict[int, dict] = {}
+        for i, env in enumerate(self.envs):
+            if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset[i]:
+                self._obs[i], reset_infos[i] = env.reset()
+                self._rewards[i], self._terminations[i], self._truncations[i] = 0.0, False, False
+            else:
+                plans[i] = env._before_physics(actions[i])
+        chunks = self._advance(plans)
+        infos: dict[str, Any] = {}
+        for i, env in enumerate(self.envs):
+            if plans[i] is None:
+                infos = self._add_info(infos, reset_infos[i], i)
+                continue
+            obs, rew, term, trunc, info = env._after_physics(plans[i], chunks.get(i))
+            self._obs[i], self._rewards[i], self._terminations[i], self._truncations[i] = (
+                obs,
+                rew,
+                term,
+                trunc,
+            )
+            if self.autoreset_mode == AutoresetMode.SAME_STEP and (term or trunc):
+                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                self._obs[i], info = env.reset()
+            infos = self._add_info(infos, info, i)
+        self._autoreset = self._terminations | self._truncations
+        return (self._obs.copy(), self._rewards.copy(), self._terminations.copy(),
+                self._truncations.copy(), infos)  # fmt: skip
+
+    def _advance(self, plans: list[Any]) -> dict[int, Any]:
+        """One :class:`BatchSimulator` call for the envs whose plan integrates; {env: chunk}."""
+        from railwind.physics.batched import BatchSimulator
+
+        lanes = [i for i, p in enumerate(plans) if p is not None and p.integrate]
+        if not lanes:
+            return {}
+        sims = [self.envs[i].sim for i in lanes]
+        key = tuple(id(s) for s in sims)
+        # a new batch when the set of simulators changes (a reset makes a new Simulator; a
+        # stopping train drops out); otherwise the packed irregularities are reused
+        if (
+            self._batch is None
+            or key != self._batch_key
+            or any(a is not b for a, b in zip(self._batch.sims, sims, strict=True))
+        ):
+            self._batch, self._batch_key = BatchSimulator(sims, threads=self.threads), key
+        n_sub = self.envs[0].n_substeps
+        chunks = self._batch.advance(
+            n_sub,
+            np.array([plans[i].v_run for i in lanes]),
+            np.array([plans[i].kappa for i in lanes]),
+            np.array([plans[i].cant for i in lanes]),
+            record_state=False,
+        )
+        return dict(zip(lanes, chunks, strict=True))
+
+    def render(self) -> tuple[Any, ...] | None:
+        """Each env's render (``render_mode`` of the constructor), as a tuple."""
+        if self.render_mode is None:
+            return None
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
+        self._batch = None
