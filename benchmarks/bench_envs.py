@@ -12,10 +12,15 @@ irregularities, nonlinear creep, 0.1 s control step = 200 RK4 steps of 5e-4 s):
    inside ``env.step``/``env.reset`` (goal: < 50 %);
 4. ``railwind/SpeedAdvisory-v1`` at its default 1 s control step (2000 RK4 steps): the time of
    ``env.step`` against the bare RK4 work of the very same steps (the step's own
-   ``Simulator.advance`` call, timed inside it), repeats, medians (goal: <= 1.15x).
+   ``Simulator.advance`` call, timed inside it), repeats, medians (goal: <= 1.15x);
+5. the native vector env of ``railwind/SpeedAdvisory-v1`` (``make_vec(...,
+   vectorization_mode="vector_entry_point")``, all vehicles in one batched-kernel call per
+   step, 2 kernel threads) against ``make_vec(..., vectorization_mode="async")`` with 2 spawned
+   workers, both at the default 1 s control step, env steps per second, repeats interleaved in
+   one run, medians (goal: >= 3x, issue 11).
 
-Run: ``python benchmarks/bench_envs.py`` (about 3 minutes; ``--quick`` for a smoke run;
-``--only v1`` for part 4 alone).
+Run: ``python benchmarks/bench_envs.py`` (about 5 minutes; ``--quick`` for a smoke run;
+``--only v1`` or ``--only native`` for part 4 or 5 alone).
 """
 
 from __future__ import annotations
@@ -208,6 +213,44 @@ def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
     return out
 
 
+def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] = (8, 16)) -> dict:
+    """Env steps/s of the native v1 vector env at each of ``sizes`` envs (2 kernel threads) and
+    of gymnasium's AsyncVectorEnv with 2 spawned workers (one env each), the same random
+    policy and seeds, repeats interleaved; medians and the ratio native / async."""
+    import gymnasium as gym
+
+    import railwind.envs  # noqa: F401
+
+    env_id = "railwind/SpeedAdvisory-v1"
+    vecs = {"async": gym.make_vec(env_id, num_envs=2, vectorization_mode="async",
+                                  vector_kwargs={"context": "spawn"})}  # fmt: skip
+    for n in sizes:
+        vecs[f"native{n}"] = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                                          threads=2)  # fmt: skip
+    rng = np.random.default_rng(0)
+
+    def run(vec, n_steps: int) -> float:
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            vec.step(rng.uniform(-0.85, 1.0, vec.action_space.shape).astype(np.float32))
+        return vec.num_envs * n_steps / (time.perf_counter() - t0)
+
+    for vec in vecs.values():  # warm-up: workers start, numba cache load, first allocations
+        vec.reset(seed=0)
+        run(vec, 3)
+    rates: dict[str, list[float]] = {k: [] for k in vecs}
+    for r in range(repeats):
+        for k, vec in vecs.items():
+            vec.reset(seed=100 * r)
+            rates[k].append(run(vec, steps))
+    for vec in vecs.values():
+        vec.close()
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    best = max((k for k in med if k != "async"), key=med.get)
+    return {"env_steps_per_s": med, "rates": rates, "best": best, "ratio": med[best] / med["async"],
+            "steps": steps, "repeats": repeats, "loadavg_1min": os.getloadavg()[0]}  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="tiny budget (smoke run)")
@@ -218,17 +261,24 @@ def main() -> None:
         default=None,
         help="torch threads of the PPO learner (default: torch's own choice)",
     )
-    ap.add_argument("--only", choices=("v1",), help="run one part only")
+    ap.add_argument("--only", choices=("v1", "native"), help="run one part only")
     args = ap.parse_args()
     steps, repeats, ppo_steps, ppo_rep = (50, 2, 256, 1) if args.quick else (600, 5, 4096, 3)
     res = {}
-    if args.only != "v1":
+    if args.only is None:
         _v0_parts(res, steps, repeats, ppo_steps, ppo_rep, args)
-    res["v1"] = v1_overhead(2 if args.quick else 5)
-    for level, f in res["v1"].items():
-        print(f"SpeedAdvisory-v1 {level}: env.step {f['env_ms_per_step']:.2f} ms, bare RK4 "
-              f"{f['kernel_ms_per_step']:.2f} ms per 1 s step ({f['steps_per_episode']} steps/episode): "
-              f"ratio {f['ratio']:.4f} (goal <= 1.15)")  # fmt: skip
+    if args.only in (None, "v1"):
+        res["v1"] = v1_overhead(2 if args.quick else 5)
+        for level, f in res["v1"].items():
+            print(f"SpeedAdvisory-v1 {level}: env.step {f['env_ms_per_step']:.2f} ms, bare RK4 "
+                  f"{f['kernel_ms_per_step']:.2f} ms per 1 s step ({f['steps_per_episode']} steps/episode): "
+                  f"ratio {f['ratio']:.4f} (goal <= 1.15)")  # fmt: skip
+    if args.only in (None, "native"):
+        res["native"] = nv = native_vector(*((4, 2) if args.quick else (40, 5)))
+        rates = ", ".join(f"{k} {v:.0f}" for k, v in nv["env_steps_per_s"].items())
+        print(f"SpeedAdvisory-v1 vector envs, env steps/s (medians of {nv['repeats']}): {rates}; "
+              f"{nv['best']} / async(2 workers) = {nv['ratio']:.2f} (goal >= 3); "
+              f"load average {nv['loadavg_1min']:.1f} on {os.cpu_count()} cores")  # fmt: skip
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
