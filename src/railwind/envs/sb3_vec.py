@@ -56,6 +56,9 @@ class NativeVecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         options = self._options[0] if self._options and self._options[0] else None
+        if any(o != self._options[0] for o in self._options):
+            # the native env takes one options dict for all envs (Gymnasium's vector API)
+            raise ParameterError("set_options must give every env the same options for this VecEnv")
         obs, infos = self.venv.reset(seed=seeds, options=options)
         self.reset_infos = [_env_info(infos, i) for i in range(self.num_envs)]
         self._reset_seeds()
