@@ -158,6 +158,8 @@ def test_bad_arguments():
         SpeedAdvisoryV1VectorEnv(2, per_env=[{}, {"control_dt_s": 0.5}])
     with pytest.raises(ParameterError, match="observation space"):
         SpeedAdvisoryV1VectorEnv(2, per_env=[{"level": 0}, {"level": 1}])
+    with pytest.raises(ParameterError, match="threads"):
+        SpeedAdvisoryV1VectorEnv(1, threads=0)
     with pytest.raises(ParameterError, match="autoreset_mode"):
         SpeedAdvisoryV1VectorEnv(1, autoreset_mode="disabled")
 

@@ -33,6 +33,7 @@ from gymnasium.vector.utils import batch_space
 
 from railwind.envs.speed_advisory_v1 import SpeedAdvisoryV1Env
 from railwind.errors import ParameterError
+from railwind.physics.batched import BatchSimulator
 
 __all__ = ["SpeedAdvisoryV1VectorEnv"]
 
@@ -91,6 +92,8 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
             for i in range(num_envs)
         ]
         self._check_compatible()
+        if threads is not None and (not isinstance(threads, int) or isinstance(threads, bool) or threads < 1):
+            raise ParameterError(f"threads={threads!r} is not allowed; use an integer >= 1")
         e0 = self.envs[0]
         self.num_envs = num_envs
         self.autoreset_mode = mode
@@ -106,8 +109,7 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
         self._terminations = np.zeros(num_envs, dtype=np.bool_)
         self._truncations = np.zeros(num_envs, dtype=np.bool_)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
-        self._batch = None
-        self._batch_key: tuple = ()
+        self._batch: BatchSimulator | None = None
 
     def _check_compatible(self) -> None:
         e0 = self.envs[0]
@@ -187,21 +189,15 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
 
     def _advance(self, plans: list[Any]) -> dict[int, Any]:
         """One :class:`BatchSimulator` call for the envs whose plan integrates; {env: chunk}."""
-        from railwind.physics.batched import BatchSimulator
-
         lanes = [i for i, p in enumerate(plans) if p is not None and p.integrate]
         if not lanes:
             return {}
         sims = [self.envs[i].sim for i in lanes]
-        key = tuple(id(s) for s in sims)
         # a new batch when the set of simulators changes (a reset makes a new Simulator; a
         # stopping train drops out); otherwise the packed irregularities are reused
-        if (
-            self._batch is None
-            or key != self._batch_key
-            or any(a is not b for a, b in zip(self._batch.sims, sims, strict=True))
-        ):
-            self._batch, self._batch_key = BatchSimulator(sims, threads=self.threads), key
+        old = self._batch.sims if self._batch is not None else []
+        if len(old) != len(sims) or any(a is not b for a, b in zip(old, sims, strict=True)):
+            self._batch = BatchSimulator(sims, threads=self.threads)
         n_sub = self.envs[0].n_substeps
         chunks = self._batch.advance(
             n_sub,
