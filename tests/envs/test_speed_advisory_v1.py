@@ -252,8 +252,13 @@ def test_cwc_rule_posts_the_fastest_grid_speed_with_the_margin_or_holds():
     rule = CWCRule(_synthetic_cwc(), margin=0.1)
     # empty, 90 deg to the left: U_crit(V) = 17 - 0.1 V; need 1.1 * 8 = 8.8 -> V <= 82 -> 80
     assert rule.restriction_kmh(8.0, 90.0, "empty") == 80.0
-    # 75 deg: halfway between 60 (U_crit 21 - 0.1 V) and 90: 19 - 0.1 V >= 8.8 -> 100
-    assert rule.restriction_kmh(8.0, 75.0, "empty") == 100.0
+    # 75 deg, between 60 (U_crit 21 - 0.1 V) and 90 (17 - 0.1 V): the envelope reads 90 deg's;
+    # linear: 19 - 0.1 V >= 8.8 -> 100
+    assert rule.restriction_kmh(8.0, 75.0, "empty") == 80.0
+    linear = CWCRule(_synthetic_cwc(), margin=0.1, interpolation="linear")
+    assert linear.restriction_kmh(8.0, 75.0, "empty") == 100.0
+    assert rule.restriction_kmh(8.0, 60.0, "empty") == 120.0  # on a table direction: 21 - 12 >= 8.8
+    assert rule.restriction_kmh(8.0, 50.0, "empty") == 120.0  # outside: the nearest, 60 deg
     assert rule.restriction_kmh(8.0, -90.0, "empty") == 70.0  # right side: 16 - 0.1 V
     assert rule.restriction_kmh(8.0, 90.0, "loaded") == 120.0
     assert rule.restriction_kmh(12.0, 90.0, "empty") is None  # 13.2 > U_crit(40) = 13: hold
@@ -280,7 +285,7 @@ def test_hindsight_oracle_fastest_search_in_workers():
     from railwind.envs import hindsight_oracle
 
     df = hindsight_oracle(ENV_ID, [0, 1], speeds_kmh=[120.0, 40.0], search="fastest", n_workers=2,
-                          level=0, wind_speed_ms=0.0)  # fmt: skip
+                          level=0, wind_speed_ms=0.0)
     assert list(df["seed"]) == [0, 1] and (df["best_action"] == "120").all()
     assert df["worst_40"].isna().all() and df["worst_hold"].isna().all()  # not needed, not run
     assert (df["best_trip_time_s"] == 45.0).all()
@@ -295,7 +300,7 @@ def test_study_report_reads_the_committed_results():
 
     repo = Path(__file__).resolve().parents[2]
     out = subprocess.run([sys.executable, str(repo / "benchmarks" / "v1_task_study.py"), "report"],
-                         capture_output=True, text=True, cwd=repo)  # fmt: skip
+                         capture_output=True, text=True, cwd=repo)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "level 2, 200 seeds: feasible 1.000" in out.stdout and "| hold |" in out.stdout
 

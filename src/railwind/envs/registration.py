@@ -23,6 +23,7 @@ __all__ = ["ENV_IDS", "ENV_KWARGS", "VECTOR_ENTRY_POINTS", "register_envs", "reg
 ENV_IDS: dict[str, str] = {
     "railwind/SpeedAdvisory-v0": "railwind.envs.speed_advisory:SpeedAdvisoryEnv",
     "railwind/AdversarialWind-v0": "railwind.envs.adversarial_wind:AdversarialWindEnv",
+    "railwind/AdversarialWind-v1": "railwind.envs.adversarial_wind_v1:AdversarialWindV1Env",
     "railwind/SpeedAdvisory-v1": "railwind.envs.speed_advisory_v1:SpeedAdvisoryV1Env",
     # SpeedAdvisory-v1 at a fixed level (Safety-Gymnasium names its levels the same way)
     "railwind/SpeedAdvisoryL0-v1": "railwind.envs.speed_advisory_v1:SpeedAdvisoryV1Env",
