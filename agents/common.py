@@ -28,9 +28,22 @@ ALGOS = ("ppo", "ppo_lagrangian", "sac", "ppo_lag", "sac_lag")
 INDEX_KEYS = ("derailment_quotient", "offload_factor", "overturn_factor")
 
 # Keys of a hyperparameter entry that configure the harness, not the SB3 constructor.
-HARNESS_KEYS = frozenset({"n_envs", "n_timesteps", "normalize", "scenario", "env_config",
-                          "wrapper_kwargs", "lagrangian", "policy", "chance_cost",
-                          "level", "train_env_config", "algo_class"})  # fmt: skip
+HARNESS_KEYS = frozenset(
+    {
+        "n_envs",
+        "n_timesteps",
+        "normalize",
+        "scenario",
+        "env_config",
+        "wrapper_kwargs",
+        "lagrangian",
+        "policy",
+        "chance_cost",
+        "level",
+        "train_env_config",
+        "algo_class",
+    }
+)
 
 
 # ----------------------------------------------------------------------------- hyperparameters
@@ -112,8 +125,14 @@ class TargetSpeedWrapper(gym.Wrapper):
     random-walk the speed and PPO learns the wind -> speed map in a few hundred episodes.
     """
 
-    def __init__(self, env: gym.Env, min_speed_kmh: float = 20.0, mode: str = "absolute",
-                 residual_rule: str | None = None, residual_scale: float = 0.3) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        min_speed_kmh: float = 20.0,
+        mode: str = "absolute",
+        residual_rule: str | None = None,
+        residual_scale: float = 0.3,
+    ) -> None:
         super().__init__(env)
         inner = env.unwrapped
         # an env that takes an advised speed itself (v1: its own ATO, ATP and hold) gets the
@@ -226,16 +245,24 @@ class ChanceCostWrapper(gym.Wrapper):
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
         self._violated = max(float(info[k]) for k in INDEX_KEYS) >= self.limit
-        return obs, {**info, "cost_criteria": info.get("cost", 0.0), "cost": 0.0,
-                     "episode_cost": float(self._violated)}  # fmt: skip
+        return obs, {
+            **info,
+            "cost_criteria": info.get("cost", 0.0),
+            "cost": 0.0,
+            "episode_cost": float(self._violated),
+        }
 
     def step(self, action: Any):
         obs, r, term, trunc, info = self.env.step(action)
         now = max(float(info[k]) for k in INDEX_KEYS) >= self.limit
         cost = 1.0 if (now and not self._violated) else 0.0
         self._violated = self._violated or now
-        info = {**info, "cost_criteria": info.get("cost", 0.0), "cost": cost,
-                "episode_cost": float(self._violated)}  # fmt: skip
+        info = {
+            **info,
+            "cost_criteria": info.get("cost", 0.0),
+            "cost": cost,
+            "episode_cost": float(self._violated),
+        }
         return obs, r, term, trunc, info
 
 
@@ -265,8 +292,13 @@ def with_level(config: dict[str, Any], level: int | None) -> dict[str, Any]:
     return dict(config) if level is None else {**config, "level": int(level)}
 
 
-def make_env(env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any] | None = None,
-             monitor: bool = True, chance_cost: bool = False) -> gym.Env:
+def make_env(
+    env_id: str,
+    config: dict[str, Any],
+    wrapper_kwargs: dict[str, Any] | None = None,
+    monitor: bool = True,
+    chance_cost: bool = False,
+) -> gym.Env:
     """One env: ``gym.make`` -> (target speed) -> (chance cost) -> index maxima -> Monitor.
 
     The adversary keeps its own action space (gusts); v0 gets the :class:`TargetSpeedWrapper`
@@ -290,9 +322,15 @@ def make_env(env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any]
     return env
 
 
-def make_vec_env(env_id: str, config: dict[str, Any], n_envs: int, seed: int,
-                 wrapper_kwargs: dict[str, Any] | None = None, subproc: bool = False,
-                 chance_cost: bool = False):
+def make_vec_env(
+    env_id: str,
+    config: dict[str, Any],
+    n_envs: int,
+    seed: int,
+    wrapper_kwargs: dict[str, Any] | None = None,
+    subproc: bool = False,
+    chance_cost: bool = False,
+):
     """An SB3 vector env (not a Gymnasium one, which SB3 rejects). ``subproc`` uses
     ``forkserver`` workers: numba's OpenMP layer does not survive ``fork``."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -306,8 +344,13 @@ def make_vec_env(env_id: str, config: dict[str, Any], n_envs: int, seed: int,
 class _EnvFn:
     """Picklable env constructor (a closure would not pickle into forkserver workers)."""
 
-    def __init__(self, env_id: str, config: dict[str, Any], wrapper_kwargs: dict[str, Any] | None,
-                 chance_cost: bool = False):
+    def __init__(
+        self,
+        env_id: str,
+        config: dict[str, Any],
+        wrapper_kwargs: dict[str, Any] | None,
+        chance_cost: bool = False,
+    ):
         self.env_id, self.config, self.wrapper_kwargs = env_id, config, wrapper_kwargs
         self.chance_cost = chance_cost
 
@@ -340,9 +383,16 @@ def cost_penalty_vec_env(venv):
     return CostPenaltyVecEnv(venv)
 
 
-def make_lagrange_callback(penalty_env, cost_limit: float, lambda_init: float = 0.0,
-                           kp: float = 0.0, ki: float = 0.05, kd: float = 0.0,
-                           lambda_max: float = 100.0, window: int = 20):
+def make_lagrange_callback(
+    penalty_env,
+    cost_limit: float,
+    lambda_init: float = 0.0,
+    kp: float = 0.0,
+    ki: float = 0.05,
+    kd: float = 0.0,
+    lambda_max: float = 100.0,
+    window: int = 20,
+):
     """PID-Lagrangian multiplier update (Stooke, Achiam & Abbeel 2020), once per rollout.
 
     e = J_c - d with J_c the mean episode cost of the last ``window`` finished episodes and d
@@ -380,8 +430,7 @@ def make_lagrange_callback(penalty_env, cost_limit: float, lambda_init: float = 
             penalty_env.lam = lam
             self.logger.record("lagrange/lambda", lam)
             self.logger.record("lagrange/episode_cost", jc)
-            self.history.append({"timesteps": int(self.num_timesteps), "lambda": lam,
-                                 "episode_cost": jc})  # fmt: skip
+            self.history.append({"timesteps": int(self.num_timesteps), "lambda": lam, "episode_cost": jc})
 
     return LagrangeCallback()
 
@@ -400,11 +449,15 @@ def make_episode_log_callback():
             for info in self.locals["infos"]:
                 ep = info.get("episode")
                 if ep is not None:
-                    self.rows.append({
-                        "timesteps": int(self.num_timesteps), "return": float(ep["r"]),
-                        "length": int(ep["l"]), "episode_cost": float(info.get("episode_cost", 0.0)),
-                        **{f"max_{k}": float(info.get(f"max_{k}", float("nan"))) for k in INDEX_KEYS},
-                    })  # fmt: skip
+                    self.rows.append(
+                        {
+                            "timesteps": int(self.num_timesteps),
+                            "return": float(ep["r"]),
+                            "length": int(ep["l"]),
+                            "episode_cost": float(info.get("episode_cost", 0.0)),
+                            **{f"max_{k}": float(info.get(f"max_{k}", float("nan"))) for k in INDEX_KEYS},
+                        }
+                    )
             return True
 
     return EpisodeLogCallback()
@@ -554,14 +607,17 @@ class ModelPolicy:
         """The model must have been trained on this observation layout."""
         want, got = self.model.observation_space.shape, env.observation_space.shape
         if want != got:
-            raise ValueError(f"the model observes shape {want}, the env gives {got}: evaluate it on the "
-                             "env id, level and observation config it was trained on")
+            raise ValueError(
+                f"the model observes shape {want}, the env gives {got}: evaluate it on the "
+                "env id, level and observation config it was trained on"
+            )
 
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
         x = np.asarray(obs, dtype=np.float32)
         if self.obs_rms is not None:
-            x = np.clip((x - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps),
-                        -self.clip_obs, self.clip_obs).astype(np.float32)  # fmt: skip
+            x = np.clip(
+                (x - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps), -self.clip_obs, self.clip_obs
+            ).astype(np.float32)
         action, _ = self.model.predict(x, deterministic=True)
         return np.asarray(action, dtype=np.float32)
 

@@ -40,17 +40,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--csv", default=str(DEFAULT_CSV), help="where to copy the summary table")
     args = p.parse_args(argv)
     cfg = CWCConfig(
-        speeds_kmh=tuple(args.speeds), angles_deg=tuple(args.angles), scenario="turbulent",
-        criterion="paper", irregularities=args.irregularities, seeds=tuple(args.seeds),
-        u_max_ms=args.u_max_ms, tol_ms=args.tol_ms, aero_table=args.aero_table,
-        eval_length_m=args.eval_length_m, radius_m=6250.0, cant_rad=0.0873,
+        speeds_kmh=tuple(args.speeds),
+        angles_deg=tuple(args.angles),
+        scenario="turbulent",
+        criterion="paper",
+        irregularities=args.irregularities,
+        seeds=tuple(args.seeds),
+        u_max_ms=args.u_max_ms,
+        tol_ms=args.tol_ms,
+        aero_table=args.aero_table,
+        eval_length_m=args.eval_length_m,
+        radius_m=6250.0,
+        cant_rad=0.0873,
     )
     res = run_cwc(cfg, args.out, workers=args.workers, progress=False)
     # An errored case (e.g. railwind.simulate's start equilibrium failing: it did at 80 km/h on
     # this curve) comes back from run_cwc as "unsafe_without_wind" with no criterion value;
     # that is not a verdict, so the speed is dropped from the table rather than read as U_crit = 0.
-    bad = res.by_direction[(res.by_direction["status"] == "unsafe_without_wind")
-                           & res.by_direction["value_at_u_unsafe"].isna()]  # fmt: skip
+    bad = res.by_direction[
+        (res.by_direction["status"] == "unsafe_without_wind") & res.by_direction["value_at_u_unsafe"].isna()
+    ]
     bad_speeds = sorted(set(bad["speed_kmh"]))
     if bad_speeds:
         print(f"warning: dropping speeds {bad_speeds} km/h: their cases errored (see {args.out}/cases)")
@@ -62,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     summary.to_csv(csv, index=False)
     csv.with_suffix(".command.txt").write_text(
         "python agents/make_cwc.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])) + "\n"
-        f"# {res.n_evaluations} evaluations in {res.wall_s:.0f} s\n", "utf-8")
+        f"# {res.n_evaluations} evaluations in {res.wall_s:.0f} s\n",
+        "utf-8",
+    )
     print(summary.to_string())
     print(f"wrote {csv} ({res.n_evaluations} evaluations, {res.wall_s:.0f} s)")
     return 0

@@ -74,12 +74,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-timesteps", type=int, default=None, help="override n_timesteps")
     p.add_argument("--n-envs", type=int, default=None, help="override n_envs")
     p.add_argument("--hyperparams", default=None, help="YAML file (default hyperparams/<algo>.yml)")
-    p.add_argument("--hp", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="override hyperparameters (values parsed as YAML)")  # fmt: skip
-    p.add_argument("--env-config", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="override env config keys (YAML values), e.g. time_limit_s=10")  # fmt: skip
-    p.add_argument("--run-dir", default=None, help="default agents/runs/<algo>_<seed> "
-                   "(<algo>_adversary_<seed> for the adversary)")  # fmt: skip
+    p.add_argument(
+        "--hp",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override hyperparameters (values parsed as YAML)",
+    )
+    p.add_argument(
+        "--env-config",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override env config keys (YAML values), e.g. time_limit_s=10",
+    )
+    p.add_argument(
+        "--run-dir",
+        default=None,
+        help="default agents/runs/<algo>_<seed> (<algo>_adversary_<seed> for the adversary)",
+    )
     p.add_argument("--subproc", action="store_true", help="SubprocVecEnv (forkserver)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (1: runs share the CPU)")
     p.add_argument("--quiet", action="store_true")
@@ -114,15 +127,26 @@ def main(argv: list[str] | None = None) -> int:
 
     # what was run, next to what it produced (zoo habit): the resolved config and the command
     (run_dir / "config.yml").write_text(
-        yaml.safe_dump({"env_id": args.env, "level": level, "hyperparams": hp, "env_config": cfg},
-                       sort_keys=False), "utf-8")  # fmt: skip
+        yaml.safe_dump(
+            {"env_id": args.env, "level": level, "hyperparams": hp, "env_config": cfg}, sort_keys=False
+        ),
+        "utf-8",
+    )
     (run_dir / "args.yml").write_text(yaml.safe_dump(vars(args), sort_keys=False), "utf-8")
     cmd = argv if argv is not None else sys.argv[1:]
     (run_dir / "command.txt").write_text(
-        "python agents/train.py " + " ".join(shlex.quote(a) for a in cmd) + "\n", "utf-8")
+        "python agents/train.py " + " ".join(shlex.quote(a) for a in cmd) + "\n", "utf-8"
+    )
 
-    venv = make_vec_env(args.env, cfg, n_envs, args.seed, hp.get("wrapper_kwargs"), args.subproc,
-                        chance_cost=bool(hp.get("chance_cost", False)))  # fmt: skip
+    venv = make_vec_env(
+        args.env,
+        cfg,
+        n_envs,
+        args.seed,
+        hp.get("wrapper_kwargs"),
+        args.subproc,
+        chance_cost=bool(hp.get("chance_cost", False)),
+    )
     penalty = None
     if args.algo == "ppo_lagrangian":
         penalty = venv = cost_penalty_vec_env(venv)
@@ -152,11 +176,18 @@ def main(argv: list[str] | None = None) -> int:
     lag_rows = lagrange.history if lagrange is not None else getattr(model, "lagrange_log", None)
     if lag_rows is not None:
         _write_csv(run_dir / "lagrange.csv", lag_rows)
-    summary = {"algo": args.algo, "env": args.env, "level": level, "seed": args.seed,
-               "n_timesteps": int(model.num_timesteps), "episodes": len(episodes.rows),
-               "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
-               "steps_per_s": round(model.num_timesteps / wall, 1),
-               "load_avg_1min_at_end": round(os.getloadavg()[0], 2)}  # fmt: skip
+    summary = {
+        "algo": args.algo,
+        "env": args.env,
+        "level": level,
+        "seed": args.seed,
+        "n_timesteps": int(model.num_timesteps),
+        "episodes": len(episodes.rows),
+        "wall_s": round(wall, 1),
+        "cpu_s": round(cpu, 1),
+        "steps_per_s": round(model.num_timesteps / wall, 1),
+        "load_avg_1min_at_end": round(os.getloadavg()[0], 2),
+    }
     (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1) + "\n", "utf-8")
     venv.close()
     print(f"saved {run_dir} ({model.num_timesteps} steps in {wall:.0f} s, {summary['steps_per_s']} steps/s)")

@@ -72,11 +72,17 @@ def single_env(steps: int, repeats: int) -> dict:
     reset_ms = (time.perf_counter() - t0) / 10 * 1e3
     sps = statistics.median(rates)
     ksps = statistics.median(kernel)
-    return {"env_steps_per_s": sps, "sim_s_per_wall_s": sps * env.dt,
-            "kernel_steps_per_s": ksps, "kernel_sim_s_per_wall_s": ksps * env.dt,
-            "env_overhead_us_per_step": (1.0 / sps - 1.0 / ksps) * 1e6,
-            "reset_ms": reset_ms, "resets_in_timing": resets, "repeats": repeats,
-            "steps": steps}  # fmt: skip
+    return {
+        "env_steps_per_s": sps,
+        "sim_s_per_wall_s": sps * env.dt,
+        "kernel_steps_per_s": ksps,
+        "kernel_sim_s_per_wall_s": ksps * env.dt,
+        "env_overhead_us_per_step": (1.0 / sps - 1.0 / ksps) * 1e6,
+        "reset_ms": reset_ms,
+        "resets_in_timing": resets,
+        "repeats": repeats,
+        "steps": steps,
+    }
 
 
 def vector_envs(n_envs: int, steps: int, repeats: int) -> dict:
@@ -88,8 +94,7 @@ def vector_envs(n_envs: int, steps: int, repeats: int) -> dict:
     import railwind.envs  # noqa: F401
 
     out = {}
-    sb3 = make_vec_env("railwind.envs:SpeedAdvisory-v0", n_envs=n_envs, seed=0,
-                       vec_env_cls=SubprocVecEnv)  # fmt: skip
+    sb3 = make_vec_env("railwind.envs:SpeedAdvisory-v0", n_envs=n_envs, seed=0, vec_env_cls=SubprocVecEnv)
     sb3.reset()
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -102,8 +107,12 @@ def vector_envs(n_envs: int, steps: int, repeats: int) -> dict:
         rates.append(n_envs * steps / (time.perf_counter() - t0))
     sb3.close()
     out["sb3_subproc"] = statistics.median(rates)
-    envs = gym.make_vec("railwind/SpeedAdvisory-v0", num_envs=n_envs, vectorization_mode="async",
-                        vector_kwargs={"context": "spawn"})  # fmt: skip
+    envs = gym.make_vec(
+        "railwind/SpeedAdvisory-v0",
+        num_envs=n_envs,
+        vectorization_mode="async",
+        vector_kwargs={"context": "spawn"},
+    )
     envs.reset(seed=0)
     for _ in range(20):
         envs.step(rng.uniform(-1, 1, (n_envs, 1)).astype(np.float32))
@@ -116,10 +125,13 @@ def vector_envs(n_envs: int, steps: int, repeats: int) -> dict:
     envs.close()
     out["gym_async"] = statistics.median(rates)
     dt = 0.1
-    return {"n_envs": n_envs, "sb3_subproc_steps_per_s": out["sb3_subproc"],
-            "sb3_subproc_sim_s_per_wall_s": out["sb3_subproc"] * dt,
-            "gym_async_steps_per_s": out["gym_async"],
-            "gym_async_sim_s_per_wall_s": out["gym_async"] * dt}  # fmt: skip
+    return {
+        "n_envs": n_envs,
+        "sb3_subproc_steps_per_s": out["sb3_subproc"],
+        "sb3_subproc_sim_s_per_wall_s": out["sb3_subproc"] * dt,
+        "gym_async_steps_per_s": out["gym_async"],
+        "gym_async_sim_s_per_wall_s": out["gym_async"] * dt,
+    }
 
 
 def ppo_share(total_timesteps: int, repeats: int, torch_threads: int | None) -> dict:
@@ -161,9 +173,14 @@ def ppo_share(total_timesteps: int, repeats: int, torch_threads: int | None) -> 
         shares.append(timed.seconds / wall)
         walls.append(wall)
         sps.append(total_timesteps / wall)
-    return {"total_timesteps": total_timesteps, "env_share": statistics.median(shares),
-            "wall_s": statistics.median(walls), "ppo_steps_per_s": statistics.median(sps),
-            "repeats": repeats, "torch_threads": torch.get_num_threads()}  # fmt: skip
+    return {
+        "total_timesteps": total_timesteps,
+        "env_share": statistics.median(shares),
+        "wall_s": statistics.median(walls),
+        "ppo_steps_per_s": statistics.median(sps),
+        "repeats": repeats,
+        "torch_threads": torch.get_num_threads(),
+    }
 
 
 def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
@@ -206,10 +223,14 @@ def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
             ratios.append(t_env / inside[0])
             env_ms.append(t_env / steps * 1e3)
             kernel_ms.append(inside[0] / steps * 1e3)
-        out[f"level{level}"] = {"ratio": statistics.median(ratios), "ratios": ratios,
-                                "env_ms_per_step": statistics.median(env_ms),
-                                "kernel_ms_per_step": statistics.median(kernel_ms),
-                                "steps_per_episode": steps, "repeats": repeats}  # fmt: skip
+        out[f"level{level}"] = {
+            "ratio": statistics.median(ratios),
+            "ratios": ratios,
+            "env_ms_per_step": statistics.median(env_ms),
+            "kernel_ms_per_step": statistics.median(kernel_ms),
+            "steps_per_episode": steps,
+            "repeats": repeats,
+        }
     return out
 
 
@@ -222,11 +243,15 @@ def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] = (8, 16)) ->
     import railwind.envs  # noqa: F401
 
     env_id = "railwind/SpeedAdvisory-v1"
-    vecs = {"async": gym.make_vec(env_id, num_envs=2, vectorization_mode="async",
-                                  vector_kwargs={"context": "spawn"})}  # fmt: skip
+    vecs = {
+        "async": gym.make_vec(
+            env_id, num_envs=2, vectorization_mode="async", vector_kwargs={"context": "spawn"}
+        )
+    }
     for n in sizes:
-        vecs[f"native{n}"] = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
-                                          threads=2)  # fmt: skip
+        vecs[f"native{n}"] = gym.make_vec(
+            env_id, num_envs=n, vectorization_mode="vector_entry_point", threads=2
+        )
     rng = np.random.default_rng(0)
 
     def run(vec, n_steps: int) -> float:
@@ -247,8 +272,15 @@ def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] = (8, 16)) ->
         vec.close()
     med = {k: statistics.median(v) for k, v in rates.items()}
     best = max((k for k in med if k != "async"), key=med.get)
-    return {"env_steps_per_s": med, "rates": rates, "best": best, "ratio": med[best] / med["async"],
-            "steps": steps, "repeats": repeats, "loadavg_1min": os.getloadavg()[0]}  # fmt: skip
+    return {
+        "env_steps_per_s": med,
+        "rates": rates,
+        "best": best,
+        "ratio": med[best] / med["async"],
+        "steps": steps,
+        "repeats": repeats,
+        "loadavg_1min": os.getloadavg()[0],
+    }
 
 
 def main() -> None:
@@ -270,15 +302,19 @@ def main() -> None:
     if args.only in (None, "v1"):
         res["v1"] = v1_overhead(2 if args.quick else 5)
         for level, f in res["v1"].items():
-            print(f"SpeedAdvisory-v1 {level}: env.step {f['env_ms_per_step']:.2f} ms, bare RK4 "
-                  f"{f['kernel_ms_per_step']:.2f} ms per 1 s step ({f['steps_per_episode']} steps/episode): "
-                  f"ratio {f['ratio']:.4f} (goal <= 1.15)")  # fmt: skip
+            print(
+                f"SpeedAdvisory-v1 {level}: env.step {f['env_ms_per_step']:.2f} ms, bare RK4 "
+                f"{f['kernel_ms_per_step']:.2f} ms per 1 s step ({f['steps_per_episode']} steps/episode): "
+                f"ratio {f['ratio']:.4f} (goal <= 1.15)"
+            )
     if args.only in (None, "native"):
         res["native"] = nv = native_vector(*((4, 2) if args.quick else (40, 5)))
         rates = ", ".join(f"{k} {v:.0f}" for k, v in nv["env_steps_per_s"].items())
-        print(f"SpeedAdvisory-v1 vector envs, env steps/s (medians of {nv['repeats']}): {rates}; "
-              f"{nv['best']} / async(2 workers) = {nv['ratio']:.2f} (goal >= 3); "
-              f"load average {nv['loadavg_1min']:.1f} on {os.cpu_count()} cores")  # fmt: skip
+        print(
+            f"SpeedAdvisory-v1 vector envs, env steps/s (medians of {nv['repeats']}): {rates}; "
+            f"{nv['best']} / async(2 workers) = {nv['ratio']:.2f} (goal >= 3); "
+            f"load average {nv['loadavg_1min']:.1f} on {os.cpu_count()} cores"
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
@@ -292,9 +328,11 @@ def _v0_parts(res: dict, steps: int, repeats: int, ppo_steps: int, ppo_rep: int,
         f"one env      : {s['env_steps_per_s']:7.0f} steps/s = "
         f"{s['sim_s_per_wall_s']:6.1f} x real time (goal >= 100 x); reset {s['reset_ms']:.1f} ms"
     )
-    print(f"  bare kernel: {s['kernel_steps_per_s']:7.0f} control steps/s = "
-          f"{s['kernel_sim_s_per_wall_s']:6.1f} x real time; env overhead "
-          f"{s['env_overhead_us_per_step']:.0f} us/step")  # fmt: skip
+    print(
+        f"  bare kernel: {s['kernel_steps_per_s']:7.0f} control steps/s = "
+        f"{s['kernel_sim_s_per_wall_s']:6.1f} x real time; env overhead "
+        f"{s['env_overhead_us_per_step']:.0f} us/step"
+    )
     res["vector"] = vector_envs(n_envs, steps, repeats)
     v = res["vector"]
     print(

@@ -104,6 +104,20 @@ class SimulationResult:
     def overturn_factor(self, level: str = "wheelset") -> np.ndarray:
         return criteria.overturn_factor(self.P_N, level=level)
 
+    def load_record(self) -> criteria.LoadRecord:
+        """The wheel loads cut to the statistics window, validated once, for
+        :func:`railwind.criteria.evaluate_limits` (one record serves every limit set)."""
+        s = self.summary
+        return criteria.LoadRecord.from_arrays(
+            self.t_s,
+            self.P_N,
+            self.Q_N,
+            self.static_wheel_load_N,
+            window_start_s=float(s["window_s"][0]),
+            dt_s=float(s["dt_s"]),
+            speed_ms=float(s["speed_kmh"]) / 3.6,
+        )
+
     def to_dataframe(self):
         """A pandas DataFrame: ``t_s``, every DOF and rate by name, per wheel ``P_N.<wheel>``,
         ``Q_N.<wheel>``, ``QP.<wheel>``, ``offload.<wheel>``, per wheelset ``D.<wheelset>``,

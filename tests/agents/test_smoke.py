@@ -23,8 +23,13 @@ pytest.importorskip("stable_baselines3")
 
 
 def _run(script: str, *args: str, timeout: float = 400.0) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, str(AGENTS / script), *args], cwd=REPO, capture_output=True,
-                          text=True, timeout=timeout)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, str(AGENTS / script), *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
     assert proc.returncode == 0, f"{script} {' '.join(args)} failed:\n{proc.stdout}\n{proc.stderr}"
     return proc
 
@@ -32,15 +37,40 @@ def _run(script: str, *args: str, timeout: float = 400.0) -> subprocess.Complete
 @pytest.fixture(scope="module")
 def lagrangian_run(tmp_path_factory) -> Path:
     run = tmp_path_factory.mktemp("runs") / "ppo_lagrangian_0"
-    _run("train.py", "--algo", "ppo_lagrangian", "--seed", "0", "--n-timesteps", "48", "--n-envs", "2",
-         "--hp", "n_steps=12", "batch_size=12", "n_epochs=1", "--run-dir", str(run), "--quiet", *SHORT)
+    _run(
+        "train.py",
+        "--algo",
+        "ppo_lagrangian",
+        "--seed",
+        "0",
+        "--n-timesteps",
+        "48",
+        "--n-envs",
+        "2",
+        "--hp",
+        "n_steps=12",
+        "batch_size=12",
+        "n_epochs=1",
+        "--run-dir",
+        str(run),
+        "--quiet",
+        *SHORT,
+    )
     return run
 
 
 @pytest.mark.slow
 def test_train_saves_the_run_files(lagrangian_run: Path) -> None:
-    for name in ("config.yml", "args.yml", "command.txt", "model.zip", "vecnormalize.pkl",
-                 "episodes.csv", "lagrange.csv", "train_summary.json"):  # fmt: skip
+    for name in (
+        "config.yml",
+        "args.yml",
+        "command.txt",
+        "model.zip",
+        "vecnormalize.pkl",
+        "episodes.csv",
+        "lagrange.csv",
+        "train_summary.json",
+    ):
         assert (lagrangian_run / name).is_file(), name
     cfg = yaml.safe_load((lagrangian_run / "config.yml").read_text())
     assert cfg["env_id"] == "railwind/SpeedAdvisory-v0"
@@ -55,8 +85,21 @@ def test_train_saves_the_run_files(lagrangian_run: Path) -> None:
 @pytest.mark.slow
 def test_evaluate_runs_baselines_and_the_model(lagrangian_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "eval"
-    proc = _run("evaluate.py", "--policies", "line_speed", "fixed:60", "cwc", str(lagrangian_run),
-                "--episodes", "2", "--workers", "1", "--out", str(out), *SHORT)
+    proc = _run(
+        "evaluate.py",
+        "--policies",
+        "line_speed",
+        "fixed:60",
+        "cwc",
+        str(lagrangian_run),
+        "--episodes",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        *SHORT,
+    )
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     assert len(rows) == 8
     assert {r["policy"] for r in rows} == {"line_speed", "fixed:60", "cwc", "ppo_lagrangian_0"}
@@ -75,14 +118,39 @@ def test_evaluate_runs_baselines_and_the_model(lagrangian_run: Path, tmp_path: P
 @pytest.fixture(scope="module")
 def ppo_lag_run(tmp_path_factory) -> Path:
     run = tmp_path_factory.mktemp("runs") / "ppo_lag_0"
-    _run("train.py", "--algo", "ppo_lag", "--seed", "0", "--n-timesteps", "48", "--n-envs", "2",
-         "--hp", "n_steps=12", "batch_size=12", "n_epochs=1", "--run-dir", str(run), "--quiet", *SHORT)
+    _run(
+        "train.py",
+        "--algo",
+        "ppo_lag",
+        "--seed",
+        "0",
+        "--n-timesteps",
+        "48",
+        "--n-envs",
+        "2",
+        "--hp",
+        "n_steps=12",
+        "batch_size=12",
+        "n_epochs=1",
+        "--run-dir",
+        str(run),
+        "--quiet",
+        *SHORT,
+    )
     return run
 
 
 def test_ppo_lag_writes_lambda_and_speed(ppo_lag_run: Path) -> None:
-    for name in ("config.yml", "args.yml", "command.txt", "model.zip", "vecnormalize.pkl",
-                 "episodes.csv", "lagrange.csv", "train_summary.json"):  # fmt: skip
+    for name in (
+        "config.yml",
+        "args.yml",
+        "command.txt",
+        "model.zip",
+        "vecnormalize.pkl",
+        "episodes.csv",
+        "lagrange.csv",
+        "train_summary.json",
+    ):
         assert (ppo_lag_run / name).is_file(), name
     summary = json.loads((ppo_lag_run / "train_summary.json").read_text())
     assert summary["n_timesteps"] == 48 and summary["wall_s"] > 0 and summary["steps_per_s"] > 0
@@ -97,13 +165,33 @@ def test_ppo_lag_writes_lambda_and_speed(ppo_lag_run: Path) -> None:
 
 def test_evaluate_json_is_the_last_line(ppo_lag_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "eval"
-    proc = _run("evaluate.py", "--policies", "fixed_60", "cwc_m0.3", str(ppo_lag_run), "--episodes", "3",
-                "--workers", "2", "--json", "--out", str(out), *SHORT)
+    proc = _run(
+        "evaluate.py",
+        "--policies",
+        "fixed_60",
+        "cwc_m0.3",
+        str(ppo_lag_run),
+        "--episodes",
+        "3",
+        "--workers",
+        "2",
+        "--json",
+        "--out",
+        str(out),
+        *SHORT,
+    )
     results = json.loads(proc.stdout.strip().splitlines()[-1])
     assert [r["policy"] for r in results] == ["fixed_60", "cwc_m0.3", "ppo_lag_0"]
     for r in results:
-        assert set(r) == {"policy", "episodes", "violation_rate", "violation_ci95", "mean_speed_kmh",
-                          "trip_time_s", "hold_rate"}  # fmt: skip
+        assert set(r) == {
+            "policy",
+            "episodes",
+            "violation_rate",
+            "violation_ci95",
+            "mean_speed_kmh",
+            "trip_time_s",
+            "hold_rate",
+        }
         lo, hi = r["violation_ci95"]
         assert r["episodes"] == 3 and 0.0 <= lo <= r["violation_rate"] <= hi
     stats = json.loads((out / "stats.json").read_text())
@@ -115,37 +203,124 @@ def test_evaluate_json_is_the_last_line(ppo_lag_run: Path, tmp_path: Path) -> No
 
 
 def test_evaluation_refuses_training_seeds(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, str(AGENTS / "evaluate.py"), "--policies", "fixed_60",
-                           "--episodes", "1", "--base-seed", "5", "--out", str(tmp_path)], cwd=REPO,
-                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(AGENTS / "evaluate.py"),
+            "--policies",
+            "fixed_60",
+            "--episodes",
+            "1",
+            "--base-seed",
+            "5",
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode != 0 and "training seeds" in proc.stderr
 
 
 @pytest.mark.slow
 def test_sac_and_the_adversary_train_and_evaluate(tmp_path: Path) -> None:
     sac = tmp_path / "sac_0"
-    _run("train.py", "--algo", "sac", "--n-timesteps", "24", "--n-envs", "1", "--hp", "learning_starts=8",
-         "batch_size=8", "--run-dir", str(sac), "--quiet", *SHORT)
+    _run(
+        "train.py",
+        "--algo",
+        "sac",
+        "--n-timesteps",
+        "24",
+        "--n-envs",
+        "1",
+        "--hp",
+        "learning_starts=8",
+        "batch_size=8",
+        "--run-dir",
+        str(sac),
+        "--quiet",
+        *SHORT,
+    )
     assert (sac / "model.zip").is_file() and (sac / "vecnormalize.pkl").is_file()
     sac_lag = tmp_path / "sac_lag_0"
-    _run("train.py", "--algo", "sac_lag", "--n-timesteps", "24", "--n-envs", "1", "--hp", "learning_starts=8",
-         "batch_size=8", "lambda_update_interval=2", "--run-dir", str(sac_lag), "--quiet", *SHORT)
+    _run(
+        "train.py",
+        "--algo",
+        "sac_lag",
+        "--n-timesteps",
+        "24",
+        "--n-envs",
+        "1",
+        "--hp",
+        "learning_starts=8",
+        "batch_size=8",
+        "lambda_update_interval=2",
+        "--run-dir",
+        str(sac_lag),
+        "--quiet",
+        *SHORT,
+    )
     assert len(list(csv.DictReader((sac_lag / "lagrange.csv").open()))) > 0
     adv = tmp_path / "ppo_adversary_0"
-    _run("train.py", "--algo", "ppo", "--env", "railwind/AdversarialWind-v0", "--n-timesteps", "16",
-         "--n-envs", "1", "--hp", "n_steps=8", "batch_size=8", "n_epochs=1", "--run-dir", str(adv),
-         "--quiet", *SHORT)  # fmt: skip
+    _run(
+        "train.py",
+        "--algo",
+        "ppo",
+        "--env",
+        "railwind/AdversarialWind-v0",
+        "--n-timesteps",
+        "16",
+        "--n-envs",
+        "1",
+        "--hp",
+        "n_steps=8",
+        "batch_size=8",
+        "n_epochs=1",
+        "--run-dir",
+        str(adv),
+        "--quiet",
+        *SHORT,
+    )
     out = tmp_path / "adv_eval"
-    proc = _run("evaluate.py", "--env", "railwind/AdversarialWind-v0", "--policies", "random_gust",
-                str(adv), "--episodes", "1", "--workers", "1", "--out", str(out), "--no-plots", *SHORT)
+    proc = _run(
+        "evaluate.py",
+        "--env",
+        "railwind/AdversarialWind-v0",
+        "--policies",
+        "random_gust",
+        str(adv),
+        "--episodes",
+        "1",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "--no-plots",
+        *SHORT,
+    )
     assert "worst index found" in proc.stdout
     assert len(list(csv.DictReader((out / "episodes.csv").open()))) == 2
 
 
 def test_bad_input_is_a_clear_error(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, str(AGENTS / "evaluate.py"), "--policies", "warp_speed",
-                           "--episodes", "1", "--out", str(tmp_path)], cwd=REPO, capture_output=True,
-                          text=True, timeout=60)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(AGENTS / "evaluate.py"),
+            "--policies",
+            "warp_speed",
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode != 0
     assert "unknown policy 'warp_speed'" in proc.stderr
 
@@ -156,15 +331,50 @@ def test_v1_level1_train_and_evaluate_with_json(tmp_path: Path) -> None:
     at 20 km/h so that a hold completes within them (stop at 1 m/s^2 in 5.6 s)."""
     short = ["--env-config", "time_limit_s=10.0", "initial_speed_kmh=20.0"]
     run = tmp_path / "ppo_lag_level1_0"
-    _run("train.py", "--algo", "ppo_lag", "--env", "railwind/SpeedAdvisory-v1", "--level", "1",
-         "--n-timesteps", "32", "--n-envs", "2", "--hp", "n_steps=16", "batch_size=16", "n_epochs=1",
-         "wrapper_kwargs={mode: absolute}", "--run-dir", str(run), "--quiet", *short)  # fmt: skip
+    _run(
+        "train.py",
+        "--algo",
+        "ppo_lag",
+        "--env",
+        "railwind/SpeedAdvisory-v1",
+        "--level",
+        "1",
+        "--n-timesteps",
+        "32",
+        "--n-envs",
+        "2",
+        "--hp",
+        "n_steps=16",
+        "batch_size=16",
+        "n_epochs=1",
+        "wrapper_kwargs={mode: absolute}",
+        "--run-dir",
+        str(run),
+        "--quiet",
+        *short,
+    )
     cfg = yaml.safe_load((run / "config.yml").read_text())
     assert cfg["level"] == 1 and cfg["env_config"]["wind_climate"] == "uniform"  # train_env_config
     out = tmp_path / "eval"
-    proc = _run("evaluate.py", "--env", "railwind/SpeedAdvisory-v1", "--level", "1", "--policies",
-                "fixed_60", "hold_always", str(run), "--episodes", "2", "--workers", "1", "--json", "--out",
-                str(out), *short)  # fmt: skip
+    proc = _run(
+        "evaluate.py",
+        "--env",
+        "railwind/SpeedAdvisory-v1",
+        "--level",
+        "1",
+        "--policies",
+        "fixed_60",
+        "hold_always",
+        str(run),
+        "--episodes",
+        "2",
+        "--workers",
+        "1",
+        "--json",
+        "--out",
+        str(out),
+        *short,
+    )
     results = {r["policy"]: r for r in json.loads(proc.stdout.strip().splitlines()[-1])}
     assert results["hold_always"]["hold_rate"] == 1.0 and results["fixed_60"]["hold_rate"] == 0.0
     assert results["hold_always"]["violation_rate"] == 0.0  # a hold is safe by construction

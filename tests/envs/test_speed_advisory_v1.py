@@ -284,8 +284,9 @@ def test_cwc_rule_policy_keeps_the_restriction_posted_at_the_reset():
 def test_hindsight_oracle_fastest_search_in_workers():
     from railwind.envs import hindsight_oracle
 
-    df = hindsight_oracle(ENV_ID, [0, 1], speeds_kmh=[120.0, 40.0], search="fastest", n_workers=2,
-                          level=0, wind_speed_ms=0.0)
+    df = hindsight_oracle(
+        ENV_ID, [0, 1], speeds_kmh=[120.0, 40.0], search="fastest", n_workers=2, level=0, wind_speed_ms=0.0
+    )
     assert list(df["seed"]) == [0, 1] and (df["best_action"] == "120").all()
     assert df["worst_40"].isna().all() and df["worst_hold"].isna().all()  # not needed, not run
     assert (df["best_trip_time_s"] == 45.0).all()
@@ -299,8 +300,12 @@ def test_study_report_reads_the_committed_results():
     from pathlib import Path
 
     repo = Path(__file__).resolve().parents[2]
-    out = subprocess.run([sys.executable, str(repo / "benchmarks" / "v1_task_study.py"), "report"],
-                         capture_output=True, text=True, cwd=repo)
+    out = subprocess.run(
+        [sys.executable, str(repo / "benchmarks" / "v1_task_study.py"), "report"],
+        capture_output=True,
+        text=True,
+        cwd=repo,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "level 2, 200 seeds: feasible 1.000" in out.stdout and "| hold |" in out.stdout
 

@@ -63,8 +63,9 @@ def reference():
 
 @pytest.fixture(scope="module")
 def native_run():
-    venv = gym.make_vec(ID, num_envs=len(PER_ENV), vectorization_mode="vector_entry_point",
-                        per_env=PER_ENV, **COMMON)  # fmt: skip
+    venv = gym.make_vec(
+        ID, num_envs=len(PER_ENV), vectorization_mode="vector_entry_point", per_env=PER_ENV, **COMMON
+    )
     first = venv.reset(seed=7)
     rng, out = np.random.default_rng(7), []
     for _ in range(N_STEPS):

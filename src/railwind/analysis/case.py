@@ -362,15 +362,7 @@ def limit_columns(result, case: Case) -> dict[str, Any]:
     if s["outcome"] != "diverged" and result.t_s.size > 1:
         # One LoadRecord for all sets: validating and windowing the (n, 8) arrays once instead
         # of once per set saves ~30 % of the criteria time (~8 % of a case).
-        rec = criteria.LoadRecord.from_arrays(
-            result.t_s,
-            result.P_N,
-            result.Q_N,
-            result.static_wheel_load_N,
-            window_start_s=float(s["window_s"][0]),
-            dt_s=float(s["dt_s"]),
-            speed_ms=case.speed_kmh / 3.6,
-        )
+        rec = result.load_record()
     for name, ls in criteria.LIMIT_SETS.items():
         ev = None
         if rec is not None:

@@ -163,6 +163,13 @@ FIGURES = {
 }
 
 
+def _paper_panel(ax: Any, sub: Any, key: str) -> None:
+    """Draw the paper's panel ``key`` of :data:`PANELS` from the rows ``sub``."""
+    title, index, irregular, creeps, angles = PANELS[key]
+    creeps = _available_creeps(sub, creeps)
+    _panel(ax, sub, index, irregular=irregular, creeps=creeps, angles=angles, title=title)
+
+
 def _available_creeps(table, wanted: tuple[str, ...]) -> tuple[str, ...]:
     have = set(table["creep"].unique())
     got = tuple(c for c in wanted if c in have)
@@ -204,32 +211,14 @@ def paper_figures(table, out_dir: str | os.PathLike, *, dpi: int = 110) -> list[
         for stem, panels in FIGURES.items():
             fig, axes = _figure(1, len(panels))
             for ax, key in zip(axes[0], panels, strict=True):
-                title, index, irregular, creeps, angles = PANELS[key]
-                _panel(
-                    ax,
-                    sub,
-                    index,
-                    irregular=irregular,
-                    creeps=_available_creeps(sub, creeps),
-                    angles=angles,
-                    title=title,
-                )
+                _paper_panel(ax, sub, key)
             fig.suptitle(f"railwind sweep: {note}", fontsize=10)
             path = out / f"{stem}{suffix}.png"
             fig.savefig(path, dpi=dpi)
             files.append(path)
         fig, axes = _figure(2, 4, w=4.6, h=3.6)
         for ax, key in zip(axes.ravel(), PANELS, strict=True):
-            title, index, irregular, creeps, angles = PANELS[key]
-            _panel(
-                ax,
-                sub,
-                index,
-                irregular=irregular,
-                creeps=_available_creeps(sub, creeps),
-                angles=angles,
-                title=title,
-            )
+            _paper_panel(ax, sub, key)
         fig.suptitle(
             f"railwind: the paper's Figures 10-14 side by side ({note}; "
             "x = overturned/derailed, o = wheel lift)",

@@ -51,8 +51,14 @@ __all__ = [
 #: Named reward terms in ``info``; the reward is their sum in this order.
 V1_REWARD_TERMS: tuple[str, ...] = ("reward_time", "reward_hold", "reward_cost")
 #: Observation blocks (HighwayEnv-style types), in the order they appear in the vector.
-OBSERVATION_TYPES: tuple[str, ...] = ("kinematics", "route_preview", "anemometer", "forecast",
-                                      "oracle", "load")  # fmt: skip
+OBSERVATION_TYPES: tuple[str, ...] = (
+    "kinematics",
+    "route_preview",
+    "anemometer",
+    "forecast",
+    "oracle",
+    "load",
+)
 #: The blocks each level observes by default (``observations=None``).
 LEVEL_OBSERVATIONS: dict[int, tuple[str, ...]] = {
     0: ("kinematics", "route_preview", "anemometer", "load"),
@@ -64,8 +70,17 @@ HOLD_ACTION = -1.0
 #: Vehicle preset of each load state (``info["load"]``; the ``load`` observation is 1 loaded).
 LOAD_PRESETS: dict[str, str] = {"empty": "appendix2", "loaded": "loaded"}
 LEVEL_NAMES = ("steady", "forecast", "blind")
-OUTCOMES_V1: tuple[str, ...] = ("running", "arrived", "held", "time_limit", "derailed",
-                                "overturned", "diverged", "hard_limit", "violation")  # fmt: skip
+OUTCOMES_V1: tuple[str, ...] = (
+    "running",
+    "arrived",
+    "held",
+    "time_limit",
+    "derailed",
+    "overturned",
+    "diverged",
+    "hard_limit",
+    "violation",
+)
 
 BUILTIN_ROUTE = "exposed_section"
 HOLD_MARGIN_M = 20.0  # [m] the train must be able to stop this far before the home signal
@@ -85,9 +100,19 @@ def _with_default(name: str, default: Any, doc: str | None = None) -> Field:
 
 def _v1_fields() -> dict[str, Field]:
     F, n = Field, number
-    shared = {k: V0_FIELDS[k] for k in ("physics_dt_s", "switches", "creep", "irregularity_channels",
-                                        "cost_limit", "terminate_on_violation",
-                                        "terminate_derailment_quotient")}  # fmt: skip
+    shared = {
+        k: V0_FIELDS[k]
+        for k in (
+            "physics_dt_s",
+            "switches",
+            "creep",
+            "irregularity_channels",
+            "cost_limit",
+            "terminate_on_violation",
+            "terminate_derailment_quotient",
+        )
+    }
+
     def opt_m(hi: float) -> Any:
         return optional(n(0.0, hi, unit="m"))
 
@@ -112,9 +137,12 @@ def _v1_fields() -> dict[str, Field]:
         "loaded_fraction": F(0.5, n(0.0, 1.0), "P(loaded) when load='random'"),
         "aero_table": _with_default("aero_table", "low_yaw"),
         "irregularities": _with_default("irregularities", "low"),
-        "rails": F("level", choice("level", "fixed", "drawn"),
-                   "rail irregularities: fixed (those of reset(seed=rails_seed)), drawn per "
-                   "episode, or the level's (0: fixed, 1 and 2: drawn)"),
+        "rails": F(
+            "level",
+            choice("level", "fixed", "drawn"),
+            "rail irregularities: fixed (those of reset(seed=rails_seed)), drawn per "
+            "episode, or the level's (0: fixed, 1 and 2: drawn)",
+        ),
         "rails_seed": F(0, integer(0, 2**31 - 1), "seed of the fixed rails"),
         "wind_climate": F("weibull", choice("weibull", "uniform"), "mean wind: Weibull or uniform (train)"),
         "wind_speed_ms": F(None, optional(n(0.0, 60.0, unit="m/s")), "fixed mean wind [m/s]"),
@@ -333,15 +361,20 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         else:
             self.exposed_start_m = c["exposed_start_m"]
         if not 0.0 < self.exposed_start_m < self.route.length_m:
-            raise ParameterError(f"exposed_start_m={self.exposed_start_m!r} must lie inside the route "
-                                 f"(0, {self.route.length_m:g}) m")  # fmt: skip
+            raise ParameterError(
+                f"exposed_start_m={self.exposed_start_m!r} must lie inside the route "
+                f"(0, {self.route.length_m:g}) m"
+            )
         if c["time_limit_s"] < c["control_dt_s"]:
-            raise ParameterError(f"time_limit_s={c['time_limit_s']!r} is shorter than control_dt_s="
-                                 f"{c['control_dt_s']!r}")  # fmt: skip
+            raise ParameterError(
+                f"time_limit_s={c['time_limit_s']!r} is shorter than control_dt_s={c['control_dt_s']!r}"
+            )
         top = self.route.max_speed_limit_ms * 3.6
         if c["min_speed_kmh"] >= top:
-            raise ParameterError(f"min_speed_kmh={c['min_speed_kmh']!r} must be below the route's "
-                                 f"highest speed limit {top:g} km/h")  # fmt: skip
+            raise ParameterError(
+                f"min_speed_kmh={c['min_speed_kmh']!r} must be below the route's "
+                f"highest speed limit {top:g} km/h"
+            )
         v0 = c["initial_speed_kmh"]
         if v0 is not None and v0 > top:
             raise ParameterError(f"initial_speed_kmh={v0!r} exceeds the route's limit {top:g} km/h")
@@ -374,24 +407,46 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
     def _observation_names(self) -> tuple[str, ...]:
         c = self.config
         blocks = {
-            "kinematics": ["speed", "accel", "signal_distance", "route_progress", "time_fraction",
-                           "hold_available"],
-            "route_preview": [f"{q}_ahead_{d:g}" for d in (0.0, *c["preview_m"])
-                              for q in ("speed_limit", "curvature", "cant", "exposure")],
+            "kinematics": [
+                "speed",
+                "accel",
+                "signal_distance",
+                "route_progress",
+                "time_fraction",
+                "hold_available",
+            ],
+            "route_preview": [
+                f"{q}_ahead_{d:g}"
+                for d in (0.0, *c["preview_m"])
+                for q in ("speed_limit", "curvature", "cant", "exposure")
+            ],
             "anemometer": ["wind_mean", "wind_gust", "wind_dir_cos", "wind_dir_sin"],
             "forecast": ["forecast_crosswind"],
             "oracle": [f"oracle_crosswind_{k}" for k in range(c["oracle_windows"])],
             "load": ["loaded"],
-        }  # fmt: skip
+        }
         return tuple(n for t in self.observation_types for n in blocks[t])
 
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        per = {"speed": (0.0, 1.0), "accel": (-1.0, 1.0), "signal_distance": (-10.0, 10.0),
-               "route_progress": (0.0, 1.0), "time_fraction": (0.0, 1.0), "hold_available": (0.0, 1.0),
-               "speed_limit": (0.0, 1.0), "curvature": (-10.0, 10.0), "cant": (-2.0, 2.0),
-               "exposure": (0.0, 1.0), "wind_mean": (0.0, 3.0), "wind_gust": (0.0, 3.0),
-               "wind_dir_cos": (-1.0, 1.0), "wind_dir_sin": (-1.0, 1.0), "forecast_crosswind": (0.0, 3.0),
-               "oracle_crosswind": (0.0, 3.0), "loaded": (0.0, 1.0)}  # fmt: skip
+        per = {
+            "speed": (0.0, 1.0),
+            "accel": (-1.0, 1.0),
+            "signal_distance": (-10.0, 10.0),
+            "route_progress": (0.0, 1.0),
+            "time_fraction": (0.0, 1.0),
+            "hold_available": (0.0, 1.0),
+            "speed_limit": (0.0, 1.0),
+            "curvature": (-10.0, 10.0),
+            "cant": (-2.0, 2.0),
+            "exposure": (0.0, 1.0),
+            "wind_mean": (0.0, 3.0),
+            "wind_gust": (0.0, 3.0),
+            "wind_dir_cos": (-1.0, 1.0),
+            "wind_dir_sin": (-1.0, 1.0),
+            "forecast_crosswind": (0.0, 3.0),
+            "oracle_crosswind": (0.0, 3.0),
+            "loaded": (0.0, 1.0),
+        }
         lo, hi = [], []
         for name in self.observation_names:
             key = name.split("_ahead_")[0]
@@ -471,17 +526,29 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         direction = self._draw_direction(c, rng_wind)
         duration = c["time_limit_s"] + c["forecast_horizon_s"] + c["oracle_windows"] * c["oracle_window_s"]
         self._wind: EpisodeWind = draw_episode_wind(
-            rng_wind, duration + 2.0, speed=u_mean, weibull_scale_ms=1.0, weibull_shape=2.0,
-            speed_max_ms=60.0, direction_deg=direction, frame="geographic",
-            turbulence=c["level"] > 0, gust_rate_per_min=0.0, gust_peak_factor=(0.0, 0.0),
-        )  # fmt: skip
+            rng_wind,
+            duration + 2.0,
+            speed=u_mean,
+            weibull_scale_ms=1.0,
+            weibull_shape=2.0,
+            speed_max_ms=60.0,
+            direction_deg=direction,
+            frame="geographic",
+            turbulence=c["level"] > 0,
+            gust_rate_per_min=0.0,
+            gust_peak_factor=(0.0, 0.0),
+        )
         self._forecast_max = _forward_max(self._wind.along_ms, c["forecast_horizon_s"])
         self._oracle_max = _forward_max(self._wind.along_ms, c["oracle_window_s"])
         self._noise_rng, self._fc_rng = rng_noise, rng_fc
         if c["rails"] == "fixed" or (c["rails"] == "level" and c["level"] == 0):
             rng_irr = _fixed_rails_rng(c["rails_seed"])
-        profile = generate_irregularities(level_irr, rng_irr, self.route.length_m + IRREGULARITY_MARGIN_M,
-                                          channels=self.switches.irregularity_channels)  # fmt: skip
+        profile = generate_irregularities(
+            level_irr,
+            rng_irr,
+            self.route.length_m + IRREGULARITY_MARGIN_M,
+            channels=self.switches.irregularity_channels,
+        )
         self._start(c, profile)
         obs = self._observation()
         info = self._info()
@@ -750,8 +817,10 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         """``"ansi"``: a status line; ``"rgb_array"``: v0's dashboard image."""
         if self.render_mode == "ansi" and self.sim is not None:
             hold = " HOLD" if self._holding else ""
-            return (f"t={self.sim.t_s:6.1f} s  s={self.sim.s_m:7.1f} m  V={self._speed * 3.6:6.1f} km/h"
-                    f"  worst={self._worst:.2f}{hold}  {self._outcome}")  # fmt: skip
+            return (
+                f"t={self.sim.t_s:6.1f} s  s={self.sim.s_m:7.1f} m  V={self._speed * 3.6:6.1f} km/h"
+                f"  worst={self._worst:.2f}{hold}  {self._outcome}"
+            )
         return super().render()
 
 

@@ -184,8 +184,13 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
                 self._obs[i], info = env.reset()
             infos = self._add_info(infos, info, i)
         self._autoreset = self._terminations | self._truncations
-        return (self._obs.copy(), self._rewards.copy(), self._terminations.copy(),
-                self._truncations.copy(), infos)  # fmt: skip
+        return (
+            self._obs.copy(),
+            self._rewards.copy(),
+            self._terminations.copy(),
+            self._truncations.copy(),
+            infos,
+        )
 
     def _advance(self, plans: list[Any]) -> dict[int, Any]:
         """One :class:`BatchSimulator` call for the envs whose plan integrates; {env: chunk}."""

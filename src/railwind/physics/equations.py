@@ -601,28 +601,9 @@ def rhs(
         Scratch space. ``aero_out`` (5,) receives F_D, F_L, M_ov, wind speed, yaw angle.
     """
     cc = call_constants(p, V, kappa, cant, theta_w)
-    rhs_core(
-        t,
-        x,
-        dx,
-        p,
-        minv,
-        cc,
-        s_car0,
-        t0,
-        irr_s0,
-        irr_ds,
-        irr_val,
-        irr_slope,
-        wind_t0,
-        wind_dt,
-        wind_along,
-        wind_vert,
-        aero_tab,
-        wheel,
-        work,
-        aero_out,
-    )
+    irr = (irr_s0, irr_ds, irr_val, irr_slope)
+    wind = (wind_t0, wind_dt, wind_along, wind_vert)
+    rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work, aero_out)
 
 
 @njit(**JIT_INLINE)
@@ -655,30 +636,12 @@ def call_constants(p, V, kappa, cant, theta_w):
 
 
 @njit(**JIT)
-def rhs_core(
-    t,
-    x,
-    dx,
-    p,
-    minv,
-    cc,
-    s_car0,
-    t0,
-    irr_s0,
-    irr_ds,
-    irr_val,
-    irr_slope,
-    wind_t0,
-    wind_dt,
-    wind_along,
-    wind_vert,
-    aero_tab,
-    wheel,
-    work,
-    aero_out,
-):
+def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work, aero_out):
     """:func:`rhs` with the per-call constants ``cc`` of :func:`call_constants` (the form the
-    integrator calls four times per step)."""
+    integrator calls four times per step); ``irr`` = (irr_s0, irr_ds, irr_val, irr_slope) and
+    ``wind`` = (wind_t0, wind_dt, wind_along, wind_vert) as in :func:`rhs`."""
+    irr_s0, irr_ds, irr_val, irr_slope = irr
+    wind_t0, wind_dt, wind_along, wind_vert = wind
     V, kappa, _, theta_w, a_nc, g_n, inv_v, inv_r0, lam_r0, ps_krz, cos_w, sin_w = cc
     n = N_DOF
     gf = work[WORK_GF : WORK_GF + n]

@@ -108,30 +108,11 @@ def rk4_integrate(
     step = 0
     hf = p[P_HF]
     cc = call_constants(p, V, kappa, cant, theta_w)
+    irr = (irr_s0, irr_ds, irr_val, irr_slope)
+    wind = (wind_t0, wind_dt, wind_along, wind_vert)
     for step in range(n_steps + 1):
         t = t_start + step * dt
-        rhs_core(
-            t,
-            x,
-            k1,
-            p,
-            minv,
-            cc,
-            s_car0,
-            t_start,
-            irr_s0,
-            irr_ds,
-            irr_val,
-            irr_slope,
-            wind_t0,
-            wind_dt,
-            wind_along,
-            wind_vert,
-            aero_tab,
-            wheel,
-            work,
-            aero,
-        )
+        rhs_core(t, x, k1, p, minv, cc, s_car0, t_start, irr, wind, aero_tab, wheel, work, aero)
         status = check_outcome(t, x, k1, wheel, events, dt, hf)
         if step % record_every == 0:
             record_row(rows, x, wheel, aero, record_state, out_x, out_wheel, out_aero)
@@ -157,14 +138,8 @@ def rk4_integrate(
                 cc,
                 s_car0,
                 t_start,
-                irr_s0,
-                irr_ds,
-                irr_val,
-                irr_slope,
-                wind_t0,
-                wind_dt,
-                wind_along,
-                wind_vert,
+                irr,
+                wind,
                 aero_tab,
                 scratch_wheel,
                 work,

@@ -72,6 +72,12 @@ def max_stable_dt(eigenvalues: np.ndarray) -> float:
     return lo
 
 
+def _wind_args(w: WindInput) -> tuple:
+    """The wind as the kernels take it: t0 [s], dt [s], along and vertical series [m/s], the
+    mean wind angle [rad]."""
+    return w.t0_s, w.dt_s, w.along_ms, w.vertical_ms, math.radians(w.angle_deg)
+
+
 @dataclass
 class WindInput:
     """Wind samples at ``t0_s + k dt_s``: horizontal speed U + u [m/s] (ramp applied) and
@@ -232,11 +238,7 @@ class Simulator:
             self.s_m,
             self.t_s,
             *irr,
-            w.t0_s,
-            w.dt_s,
-            w.along_ms,
-            w.vertical_ms,
-            math.radians(w.angle_deg),
+            *_wind_args(w),
             self._aero_tab,
             self._wheel,
             self._work,
@@ -368,11 +370,7 @@ class Simulator:
             cant_rad,
             self.s_m,
             *self._irr,
-            w.t0_s,
-            w.dt_s,
-            w.along_ms,
-            w.vertical_ms,
-            math.radians(w.angle_deg),
+            *_wind_args(w),
             self._aero_tab,
             self._p,
             self._minv,

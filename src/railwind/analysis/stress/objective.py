@@ -78,15 +78,7 @@ def worst_index(result, limit_set: str = "paper") -> float:
         if limit_set != "paper" and not failed:
             return float(idx)
     else:
-        rec = criteria.LoadRecord.from_arrays(
-            result.t_s,
-            result.P_N,
-            result.Q_N,
-            result.static_wheel_load_N,
-            window_start_s=float(s["window_s"][0]),
-            dt_s=float(s["dt_s"]),
-            speed_ms=float(s["speed_kmh"]) / 3.6,
-        )
+        rec = result.load_record()
         crit = criteria.LIMIT_SETS[limit_set].evaluate(rec)
         idx = 0.8 * max(1.0 - c["relative_margin"] for c in crit.values())
     return float(max(idx, FAILED_INDEX) if failed else idx)
