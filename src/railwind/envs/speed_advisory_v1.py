@@ -51,14 +51,7 @@ __all__ = [
 #: Named reward terms in ``info``; the reward is their sum in this order.
 V1_REWARD_TERMS: tuple[str, ...] = ("reward_time", "reward_hold", "reward_cost")
 #: Observation blocks (HighwayEnv-style types), in the order they appear in the vector.
-OBSERVATION_TYPES: tuple[str, ...] = (
-    "kinematics",
-    "route_preview",
-    "anemometer",
-    "forecast",
-    "oracle",
-    "load",
-)
+OBSERVATION_TYPES = ("kinematics", "route_preview", "anemometer", "forecast", "oracle", "load")
 #: The blocks each level observes by default (``observations=None``).
 LEVEL_OBSERVATIONS: dict[int, tuple[str, ...]] = {
     0: ("kinematics", "route_preview", "anemometer", "load"),
