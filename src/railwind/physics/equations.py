@@ -256,8 +256,10 @@ def unit_loads(qa, qb, pa, pb, kc, S0, kappa, pdelta):
 
 
 @njit(**JIT_INLINE)
-def _add_unit(gf, x, ia, a_ws, pax, pay, paz, ib, pbx, pby, pbz, kx, ky, kz, cx, cy, cz, S0, kappa, pdelta):
-    """Add one suspension unit between lower body A (block ``ia``) and upper body B (``ib``)."""
+def _add_unit(gf, x, ia, a_ws, pa, ib, pb, kc, S0, kappa, pdelta):
+    """Add one suspension unit between lower body A (block ``ia``) and upper body B (``ib``):
+    attachment points ``pa``, ``pb`` (x, y, z) [m], stiffness and damping ``kc``
+    (kx, ky, kz, cx, cy, cz)."""
     n = N_DOF
     if a_ws:  # wheelset: no pitch DOF
         ya, za, pha, psa = x[ia + WY], x[ia + WZ], x[ia + WPHI], x[ia + WPSI]
@@ -273,9 +275,9 @@ def _add_unit(gf, x, ia, a_ws, pax, pay, paz, ib, pbx, pby, pbz, kx, ky, kz, cx,
     fy, fz, ma_x, ma_y, ma_z, mb_x, mb_y, mb_z = unit_loads(
         (ya, za, pha, tha, psa, yad, zad, phad, thad, psad),
         (yb, zb, phb, thb, psb, ybd, zbd, phbd, thbd, psbd),
-        (pax, pay, paz),
-        (pbx, pby, pbz),
-        (kx, ky, kz, cx, cy, cz),
+        pa,
+        pb,
+        kc,
         S0,
         kappa,
         pdelta,
@@ -652,60 +654,22 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work
     htp, hts, hcs = p[P_HTP], p[P_HTS], p[P_HCS]
 
     # --- suspension (spec §3) ---
+    kc_p = (p[P_KPX], p[P_KPY], p[P_KPZ], p[P_CPX], p[P_CPY], p[P_CPZ])
+    kc_s = (p[P_KSX], p[P_KSY], p[P_KSZ], p[P_CSX], p[P_CSY], p[P_CSZ])
     for iw in range(4):
         s_j = float(WHEELSET_AXLE_SIGN_A[iw])
         it = T0 + 5 * WHEELSET_BOGIE_A[iw]
         for side in range(2):
             sg = 1.0 - 2.0 * side
-            _add_unit(
-                gf,
-                x,
-                W0 + 4 * iw,
-                True,
-                0.0,
-                sg * dp,
-                0.0,
-                it,
-                s_j * lw,
-                sg * dp,
-                -htp,
-                p[P_KPX],
-                p[P_KPY],
-                p[P_KPZ],
-                p[P_CPX],
-                p[P_CPY],
-                p[P_CPZ],
-                p[P_S0P],
-                kappa,
-                pdelta,
-            )
+            pa, pb = (0.0, sg * dp, 0.0), (s_j * lw, sg * dp, -htp)
+            _add_unit(gf, x, W0 + 4 * iw, True, pa, it, pb, kc_p, p[P_S0P], kappa, pdelta)
     for ib in range(2):
         s_i = 1.0 if ib == 0 else -1.0
         it = T0 + 5 * ib
         for side in range(2):
             sg = 1.0 - 2.0 * side
-            _add_unit(
-                gf,
-                x,
-                it,
-                False,
-                0.0,
-                sg * ds,
-                hts,
-                C0,
-                s_i * lc,
-                sg * ds,
-                -hcs,
-                p[P_KSX],
-                p[P_KSY],
-                p[P_KSZ],
-                p[P_CSX],
-                p[P_CSY],
-                p[P_CSZ],
-                p[P_S0S],
-                kappa,
-                pdelta,
-            )
+            pa, pb = (0.0, sg * ds, hts), (s_i * lc, sg * ds, -hcs)
+            _add_unit(gf, x, it, False, pa, C0, pb, kc_s, p[P_S0S], kappa, pdelta)
         if p[S_BUMP] != 0.0:
             _add_bump_stop(gf, x, it, s_i, p, kappa)
 
