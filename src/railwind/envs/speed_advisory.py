@@ -8,6 +8,7 @@ nothing of Gymnasium (dm_control's Physics/Task split).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -221,6 +222,37 @@ def substeps(control_dt_s: float, physics_dt_s: float) -> int:
             f"{physics_dt_s!r} (ratio {ratio:.6g})"
         )
     return n
+
+
+#: Bounds (low, high) of each observation entry; entries ``<name>_ahead_<d>m`` share their name's.
+OBSERVATION_BOUNDS: dict[str, tuple[float, float]] = {
+    "speed": (0.0, 1.0),
+    "accel": (-1.0, 1.0),
+    "speed_limit": (0.0, 1.0),  # v0: up to 400 km/h over the route's top speed (set per env)
+    "curvature": (-10.0, 10.0),
+    "cant": (-2.0, 2.0),
+    "route_progress": (0.0, 1.0),
+    "time_fraction": (0.0, 1.0),
+    "wind_mean": (0.0, 3.0),
+    "wind_gust": (0.0, 3.0),
+    "wind_dir_cos": (-1.0, 1.0),
+    "wind_dir_sin": (-1.0, 1.0),
+    "derailment_quotient_est": (0.0, INDEX_CAP),
+    "offload_est": (-1.0, INDEX_CAP),
+    "overturn_est": (0.0, INDEX_CAP),
+    "standstill": (0.0, 1.0),
+}
+
+
+def observation_bounds(
+    names: Sequence[str], per: Mapping[str, tuple[float, float]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """float32 (low, high) arrays of the observation entries ``names`` from the table ``per``
+    (a preview entry ``<name>_ahead_<d>m`` takes ``per[<name>]``)."""
+    bounds = [per[name.split("_ahead_")[0]] for name in names]
+    low = np.array([b[0] for b in bounds], dtype=np.float32)
+    high = np.array([b[1] for b in bounds], dtype=np.float32)
+    return low, high
 
 
 class SpeedAdvisoryEnv(gym.Env):
@@ -475,31 +507,8 @@ class SpeedAdvisoryEnv(gym.Env):
         return tuple(names)
 
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        lim = (0.0, 400.0 / 3.6 / self._v_max)
-        per = {
-            "speed": (0.0, 1.0),
-            "accel": (-1.0, 1.0),
-            "speed_limit": lim,
-            "curvature": (-10.0, 10.0),
-            "cant": (-2.0, 2.0),
-            "route_progress": (0.0, 1.0),
-            "time_fraction": (0.0, 1.0),
-            "wind_mean": (0.0, 3.0),
-            "wind_gust": (0.0, 3.0),
-            "wind_dir_cos": (-1.0, 1.0),
-            "wind_dir_sin": (-1.0, 1.0),
-            "derailment_quotient_est": (0.0, INDEX_CAP),
-            "offload_est": (-1.0, INDEX_CAP),
-            "overturn_est": (0.0, INDEX_CAP),
-            "standstill": (0.0, 1.0),
-        }
-        low, high = [], []
-        for n in self.observation_names:
-            key = n.split("_ahead_")[0]
-            lo, hi = per[key]
-            low.append(lo)
-            high.append(hi)
-        return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
+        per = {**OBSERVATION_BOUNDS, "speed_limit": (0.0, 400.0 / 3.6 / self._v_max)}
+        return observation_bounds(self.observation_names, per)
 
     # ------------------------------------------------------------------ episode set-up
     def _draw_or_fixed(self, value: Any, rng: np.random.Generator) -> float:

@@ -26,8 +26,10 @@ from railwind.envs.route import Route, load_route, route_from_dict
 from railwind.envs.speed_advisory import (
     COST_TERMS,
     IRREGULARITY_MARGIN_M,
+    OBSERVATION_BOUNDS,
     TERMINAL_OUTCOMES,
     SpeedAdvisoryEnv,
+    observation_bounds,
     substeps,
 )
 from railwind.envs.speed_advisory import FIELDS as V0_FIELDS
@@ -212,6 +214,21 @@ class StepPlan(NamedTuple):
     t0: float  # [s]
     peak: float  # [m/s] the largest acting wind of the step
     clipped: bool  # the action was clipped to the action space
+
+
+_SHARED_BOUNDS = ("speed", "accel", "route_progress", "time_fraction", "curvature", "cant")
+_WIND_BOUNDS = ("wind_mean", "wind_gust", "wind_dir_cos", "wind_dir_sin")
+#: Bounds (low, high) of each observation entry (v0's where the entry is v0's).
+V1_OBSERVATION_BOUNDS: dict[str, tuple[float, float]] = {
+    **{k: OBSERVATION_BOUNDS[k] for k in _SHARED_BOUNDS + _WIND_BOUNDS},
+    "signal_distance": (-10.0, 10.0),
+    "hold_available": (0.0, 1.0),
+    "speed_limit": (0.0, 1.0),
+    "exposure": (0.0, 1.0),
+    "forecast_crosswind": (0.0, 3.0),
+    "oracle_crosswind": (0.0, 3.0),
+    "loaded": (0.0, 1.0),
+}
 
 
 class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
@@ -421,32 +438,11 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         return tuple(n for t in self.observation_types for n in blocks[t])
 
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        per = {
-            "speed": (0.0, 1.0),
-            "accel": (-1.0, 1.0),
-            "signal_distance": (-10.0, 10.0),
-            "route_progress": (0.0, 1.0),
-            "time_fraction": (0.0, 1.0),
-            "hold_available": (0.0, 1.0),
-            "speed_limit": (0.0, 1.0),
-            "curvature": (-10.0, 10.0),
-            "cant": (-2.0, 2.0),
-            "exposure": (0.0, 1.0),
-            "wind_mean": (0.0, 3.0),
-            "wind_gust": (0.0, 3.0),
-            "wind_dir_cos": (-1.0, 1.0),
-            "wind_dir_sin": (-1.0, 1.0),
-            "forecast_crosswind": (0.0, 3.0),
-            "oracle_crosswind": (0.0, 3.0),
-            "loaded": (0.0, 1.0),
-        }
-        lo, hi = [], []
-        for name in self.observation_names:
-            key = name.split("_ahead_")[0]
-            key = "oracle_crosswind" if key.startswith("oracle_crosswind") else key
-            lo.append(per[key][0])
-            hi.append(per[key][1])
-        return np.array(lo, dtype=np.float32), np.array(hi, dtype=np.float32)
+        # every oracle entry (oracle_crosswind_<k>) shares one bound
+        names = [
+            "oracle_crosswind" if n.startswith("oracle_crosswind") else n for n in self.observation_names
+        ]
+        return observation_bounds(names, V1_OBSERVATION_BOUNDS)
 
     def exposure(self, s_m: float | np.ndarray) -> float | np.ndarray:
         """Exposure factor (0 sheltered, 1 exposed) at arc length ``s_m``: a cosine ramp over
