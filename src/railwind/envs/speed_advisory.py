@@ -656,17 +656,29 @@ class SpeedAdvisoryEnv(gym.Env):
         accel, a_prev, v_run, kappa, cant, status = self._advance_train(u)
         costs, cost, terminated, truncated = self._judge_step(status)
         terms = self._reward_terms(s0, v_run, kappa, cant, accel, a_prev, cost, terminated)
+        return self._step_return(terms, REWARD_TERMS, costs, cost, clipped, terminated, truncated)
+
+    def _step_return(
+        self,
+        terms: dict[str, float],
+        names: Sequence[str],
+        costs: Sequence[float],
+        cost: float,
+        clipped: bool,
+        terminated: bool,
+        truncated: bool,
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The step's return: the reward (the named ``terms`` added in ``names`` order, as the
+        tests sum them), the observation and the info with every term and cost."""
         reward = 0.0
-        for name in REWARD_TERMS:
+        for name in names:
             reward += terms[name]
         self._needs_reset = terminated or truncated
         obs = self._observation()
         info = self._info()
         info.update(terms)
         info.update(zip(COST_TERMS, costs, strict=True))
-        info["cost"] = cost
-        info["action_clipped"] = clipped
-        info["reward"] = reward
+        info.update(cost=cost, action_clipped=clipped, reward=reward)
         return obs, float(reward), terminated, truncated, info
 
     def _advance_train(self, u: float) -> tuple[float, float, float, float, float, int]:

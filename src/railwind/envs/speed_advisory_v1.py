@@ -710,17 +710,9 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
             "reward_hold": 0.0 - w_t * c["hold_delay_s"] if outcome == "held" else 0.0,
             "reward_cost": 0.0 - c["reward_cost_weight"] * cost,
         }
-        reward = 0.0
-        for name in V1_REWARD_TERMS:
-            reward += terms[name]
-        self._needs_reset = terminated or truncated
-        obs = self._observation()
-        info = self._info()
-        info.update(terms)
-        info.update(zip(COST_TERMS, per, strict=True))
-        info.update({f"margin_{k}": v for k, v in self._margins().items()})
-        info.update(cost=cost, action_clipped=clipped, reward=reward)
-        return obs, float(reward), terminated, truncated, info
+        out = self._step_return(terms, V1_REWARD_TERMS, per, cost, clipped, terminated, truncated)
+        out[4].update({f"margin_{k}": v for k, v in self._margins().items()})
+        return out
 
     def _margins(self) -> dict[str, float]:
         lim = self.config["cost_limit"]
