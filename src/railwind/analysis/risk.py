@@ -90,6 +90,10 @@ def sample_seeds(base_seed: int, n: int) -> list[int]:
     return [int(c.generate_state(1, dtype=np.uint32)[0]) for c in children]
 
 
+#: The fields of a :class:`RiskConfig` that fix the operating point of its cases.
+_POINT = ("speed_kmh", "wind_angle_deg", "wind_speed_ms", "irregularities", "creep")
+
+
 @dataclass(frozen=True)
 class RiskConfig(SimOptions):
     """An operating point and the Monte Carlo budget.
@@ -137,25 +141,12 @@ class RiskConfig(SimOptions):
 
     def cases(self) -> list[tuple[int, Case]]:
         """(sample index, case) for every sample and direction."""
+        point = {k: getattr(self, k) for k in _POINT}  # the operating point every sample shares
         opts = self.sim_options()
         out = []
         for i, seed in enumerate(sample_seeds(self.base_seed, self.n_samples)):
             for wt in self.wind_to:
-                out.append(
-                    (
-                        i,
-                        Case(
-                            speed_kmh=self.speed_kmh,
-                            wind_angle_deg=self.wind_angle_deg,
-                            wind_speed_ms=self.wind_speed_ms,
-                            irregularities=self.irregularities,
-                            creep=self.creep,
-                            seed=seed,
-                            wind_to=wt,
-                            **opts,
-                        ).canonical(),
-                    )
-                )
+                out.append((i, Case(**point, seed=seed, wind_to=wt, **opts).canonical()))
         return out
 
 

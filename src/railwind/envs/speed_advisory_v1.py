@@ -27,6 +27,7 @@ from railwind.envs.speed_advisory import (
     COST_TERMS,
     IRREGULARITY_MARGIN_M,
     OBSERVATION_BOUNDS,
+    OUTCOMES,
     TERMINAL_OUTCOMES,
     SpeedAdvisoryEnv,
     observation_bounds,
@@ -65,16 +66,9 @@ HOLD_ACTION = -1.0
 #: Vehicle preset of each load state (``info["load"]``; the ``load`` observation is 1 loaded).
 LOAD_PRESETS: dict[str, str] = {"empty": "appendix2", "loaded": "loaded"}
 LEVEL_NAMES = ("steady", "forecast", "blind")
-OUTCOMES_V1: tuple[str, ...] = (
-    "running",
-    "arrived",
-    "held",
-    "time_limit",
-    "derailed",
-    "overturned",
-    "diverged",
-    "hard_limit",
-    "violation",
+#: Values of ``info["outcome"]``: v0's, with "arrived" and "held" for its "end_of_route".
+OUTCOMES_V1: tuple[str, ...] = ("running", "arrived", "held") + tuple(
+    o for o in OUTCOMES if o not in ("running", "end_of_route")
 )
 
 BUILTIN_ROUTE = "exposed_section"

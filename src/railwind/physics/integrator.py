@@ -64,14 +64,8 @@ def rk4_integrate(
     kappa,
     cant,
     s_car0,
-    irr_s0,
-    irr_ds,
-    irr_val,
-    irr_slope,
-    wind_t0,
-    wind_dt,
-    wind_along,
-    wind_vert,
+    irr,
+    wind,
     theta_w,
     aero_tab,
     p,
@@ -85,7 +79,9 @@ def rk4_integrate(
 ):
     """Advance ``x`` (in place) by ``n_steps`` RK4 steps of ``dt`` [s] from ``t_start`` [s].
 
-    The car CG is at arc length ``s_car0`` [m] at ``t_start``. Row ``r`` of ``out_x`` (62),
+    The car CG is at arc length ``s_car0`` [m] at ``t_start``; ``irr`` = (irr_s0, irr_ds,
+    irr_val, irr_slope) and ``wind`` = (wind_t0, wind_dt, wind_along, wind_vert) are the rail and
+    wind inputs of :func:`railwind.physics.equations.rhs`. Row ``r`` of ``out_x`` (62),
     ``out_wheel`` (5, 8) and ``out_aero`` (5) receives step ``r * record_every``; the arrays must
     hold ``n_steps // record_every + 1`` rows (the final state is recorded when it falls on the
     grid); with ``record_state`` False ``out_x`` is not written. Returns
@@ -108,8 +104,6 @@ def rk4_integrate(
     step = 0
     hf = p[P_HF]
     cc = call_constants(p, V, kappa, cant, theta_w)
-    irr = (irr_s0, irr_ds, irr_val, irr_slope)
-    wind = (wind_t0, wind_dt, wind_along, wind_vert)
     for step in range(n_steps + 1):
         t = t_start + step * dt
         rhs_core(t, x, k1, p, minv, cc, s_car0, t_start, irr, wind, aero_tab, wheel, work, aero)
