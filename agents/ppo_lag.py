@@ -29,6 +29,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import obs_as_tensor
 
+from railwind.errors import check_keywords
+
 LAGRANGE_DEFAULTS: dict[str, Any] = {
     "method": "pid",  # "pid" or "adam"
     "lambda_init": 1.0,
@@ -75,12 +77,7 @@ class Lagrange:
     """The multiplier: PID (Stooke et al. 2020) or Adam (OmniSafe) on the error J_c - d."""
 
     def __init__(self, cost_limit: float, **kw: Any) -> None:
-        unknown = set(kw) - set(LAGRANGE_DEFAULTS)
-        if unknown:
-            raise TypeError(
-                f"got an unexpected keyword argument {sorted(unknown)[0]!r} (lagrangian keys: "
-                f"{', '.join(LAGRANGE_DEFAULTS)})"
-            )
+        check_keywords(kw, LAGRANGE_DEFAULTS, "Lagrange")
         c = {**LAGRANGE_DEFAULTS, **kw}
         if c["method"] not in ("pid", "adam"):
             raise ValueError(f"lagrangian.method={c['method']!r} is not one of 'pid', 'adam'")
@@ -119,7 +116,39 @@ def _mlp(n_in: int, arch: list[int]) -> th.nn.Sequential:
     return th.nn.Sequential(*layers)
 
 
-class PPOLag(PPO):
+class LagrangianMixin:
+    """The episode-cost window and multiplier update shared by :class:`PPOLag` and
+    ``agents.sac_lag.SACLag`` (they own ``lagrange``, ``_episode_costs``, ``_running_cost`` and
+    ``lagrange_log``)."""
+
+    def _track_episode_costs(self, costs: np.ndarray, dones: np.ndarray, infos: list[dict]) -> None:
+        self._running_cost += costs
+        for i, done in enumerate(dones):
+            if done:
+                w = float(infos[i].get("importance_weight", 1.0))
+                self._episode_costs.append((float(self._running_cost[i]), w))
+                self._running_cost[i] = 0.0
+
+    def _update_lagrange(self) -> float:
+        """One multiplier update on the importance-weighted mean cost of the episode window,
+        logged to SB3's logger and ``lagrange_log``."""
+        c, w = np.array(self._episode_costs).T
+        jc = float(np.sum(c * w) / np.sum(w))
+        lam = self.lagrange.update(jc)
+        self.logger.record("lagrange/lambda", lam)
+        self.logger.record("lagrange/episode_cost", jc)
+        self.lagrange_log.append(
+            {
+                "timesteps": int(self.num_timesteps),
+                "lambda": lam,
+                "episode_cost": jc,
+                "episodes_in_window": len(self._episode_costs),
+            }
+        )
+        return lam
+
+
+class PPOLag(LagrangianMixin, PPO):
     """PPO-Lagrangian with a separate cost critic (see the module docstring).
 
     Extra arguments: ``cost_limit`` (the limit d of the mean episode cost), ``lagrangian``
@@ -231,29 +260,9 @@ class PPOLag(PPO):
         callback.on_rollout_end()
         return True
 
-    def _track_episode_costs(self, costs: np.ndarray, dones: np.ndarray, infos: list[dict]) -> None:
-        self._running_cost += costs
-        for i, done in enumerate(dones):
-            if done:
-                w = float(infos[i].get("importance_weight", 1.0))
-                self._episode_costs.append((float(self._running_cost[i]), w))
-                self._running_cost[i] = 0.0
-
     def _update_lagrange_and_advantage(self, buf: CostRolloutBuffer) -> None:
         if self._episode_costs:
-            c, w = np.array(self._episode_costs).T
-            jc = float(np.sum(c * w) / np.sum(w))
-            lam = self.lagrange.update(jc)
-            self.logger.record("lagrange/lambda", lam)
-            self.logger.record("lagrange/episode_cost", jc)
-            self.lagrange_log.append(
-                {
-                    "timesteps": int(self.num_timesteps),
-                    "lambda": lam,
-                    "episode_cost": jc,
-                    "episodes_in_window": len(self._episode_costs),
-                }
-            )
+            self._update_lagrange()
         lam = self.lagrange.lam
         buf.reward_advantages[:] = buf.advantages
         buf.advantages = ((buf.advantages - lam * buf.cost_advantages) / (1.0 + lam)).astype(np.float32)

@@ -23,7 +23,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from agents.ppo_lag import Lagrange
+from agents.ppo_lag import Lagrange, LagrangianMixin
 
 
 class CostReplayBufferSamples(NamedTuple):
@@ -64,7 +64,7 @@ class CostReplayBuffer(ReplayBuffer):
         return CostReplayBufferSamples(*tuple(map(self.to_torch, data)))
 
 
-class SACLag(SAC):
+class SACLag(LagrangianMixin, SAC):
     """SAC-Lagrangian (see the module docstring). Extra arguments: ``cost_limit``,
     ``lagrangian`` (keys of :data:`agents.ppo_lag.LAGRANGE_DEFAULTS`), ``cost_gamma``,
     ``lambda_update_interval`` (gradient calls between multiplier updates)."""
@@ -112,32 +112,14 @@ class SACLag(SAC):
         return [*super()._excluded_save_params(), "lagrange", "_episode_costs"]
 
     def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
-        self._running_cost += np.array([float(i.get("cost", 0.0)) for i in infos])
-        for i, done in enumerate(dones):
-            if done:
-                self._episode_costs.append(
-                    (float(self._running_cost[i]), float(infos[i].get("importance_weight", 1.0)))
-                )
-                self._running_cost[i] = 0.0
+        self._track_episode_costs(np.array([float(i.get("cost", 0.0)) for i in infos]), dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def _maybe_update_lambda(self) -> None:
         self._train_calls += 1
         if self._train_calls % self.lambda_update_interval or not self._episode_costs:
             return
-        c, w = np.array(self._episode_costs).T
-        jc = float(np.sum(c * w) / np.sum(w))
-        lam = self.lagrange.update(jc)
-        self.logger.record("lagrange/lambda", lam)
-        self.logger.record("lagrange/episode_cost", jc)
-        self.lagrange_log.append(
-            {
-                "timesteps": int(self.num_timesteps),
-                "lambda": lam,
-                "episode_cost": jc,
-                "episodes_in_window": len(self._episode_costs),
-            }
-        )
+        self._update_lagrange()
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """SB3's ``SAC.train`` plus the cost critic and the lambda-weighted cost in the actor loss."""

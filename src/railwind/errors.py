@@ -18,6 +18,12 @@ class ParameterError(ValueError):
     """A parameter is outside its allowed range or of the wrong kind."""
 
 
+def closest_key(name: object, valid: Iterable[str], cutoff: float = 0.5) -> str | None:
+    """The valid key closest to a misspelt ``name`` (difflib), or None when none is close."""
+    close = difflib.get_close_matches(str(name), sorted(valid), n=1, cutoff=cutoff)
+    return close[0] if close else None
+
+
 def unexpected_keyword_error(name: object, valid: Iterable[str], where: str) -> TypeError:
     """The ``TypeError`` Python raises for an unknown keyword argument, plus the closest valid key.
 
@@ -26,8 +32,8 @@ def unexpected_keyword_error(name: object, valid: Iterable[str], where: str) -> 
     argument 'frameskip'``.
     """
     valid = sorted(valid)
-    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.5)
-    hint = f"; did you mean {close[0]!r}?" if close else f"; valid keywords are {', '.join(valid)}"
+    close = closest_key(name, valid)
+    hint = f"; did you mean {close!r}?" if close else f"; valid keywords are {', '.join(valid)}"
     return TypeError(f"{where}() got an unexpected keyword argument {str(name)!r}{hint}")
 
 

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from railwind.errors import ParameterError, check_keywords
+from railwind.errors import ParameterError, check_keywords, closest_key
 
 __all__ = [
     "Field",
@@ -47,9 +47,9 @@ class Field:
 def unknown_key_error(key: object, valid: Iterable[str], where: str = "config") -> ParameterError:
     """A :class:`ParameterError` for an unknown key that suggests the closest valid key."""
     valid = sorted(valid)
-    close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.5)
+    close = closest_key(key, valid)
     if close:
-        return ParameterError(f"unknown {where} key {key!r}; did you mean {close[0]!r}?")
+        return ParameterError(f"unknown {where} key {key!r}; did you mean {close!r}?")
     return ParameterError(f"unknown {where} key {key!r}; valid keys are {', '.join(valid)}")
 
 

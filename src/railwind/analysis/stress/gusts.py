@@ -32,14 +32,13 @@ baseline too, so gust and no-gust runs differ only by the gust.
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from railwind.errors import ParameterError, check_choice, check_range
+from railwind.errors import ParameterError, check_choice, check_range, closest_key
 
 __all__ = [
     "FEATURES",
@@ -138,8 +137,8 @@ class Gust:
             if not sep:
                 raise ParameterError(f"gust {text!r}: {part!r} is not key=value")
             if key not in names:
-                close = difflib.get_close_matches(key, names, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                close = closest_key(key, names, cutoff=0.6)  # difflib's default cutoff
+                hint = f" (did you mean {close!r}?)" if close else ""
                 raise ParameterError(f"gust {text!r}: unknown key {key!r}{hint}; allowed: {', '.join(names)}")
             kw[key] = val.strip() if key == "feature" else _number(key, val)
         missing = [n for n in ("position_m", "amplitude_ms", "rise_s", "duration_s") if n not in kw]
