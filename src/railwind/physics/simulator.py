@@ -72,10 +72,9 @@ def max_stable_dt(eigenvalues: np.ndarray) -> float:
     return lo
 
 
-def _wind_args(w: WindInput) -> tuple:
-    """The wind as the kernels take it: t0 [s], dt [s], along and vertical series [m/s], the
-    mean wind angle [rad]."""
-    return w.t0_s, w.dt_s, w.along_ms, w.vertical_ms, math.radians(w.angle_deg)
+def _wind_series(w: WindInput) -> tuple:
+    """The wind series as the kernels take them: t0 [s], dt [s], along and vertical [m/s]."""
+    return w.t0_s, w.dt_s, w.along_ms, w.vertical_ms
 
 
 @dataclass
@@ -238,7 +237,8 @@ class Simulator:
             self.s_m,
             self.t_s,
             *irr,
-            *_wind_args(w),
+            *_wind_series(w),
+            math.radians(w.angle_deg),
             self._aero_tab,
             self._wheel,
             self._work,
@@ -370,7 +370,7 @@ class Simulator:
             cant_rad,
             self.s_m,
             self._irr,
-            _wind_args(w)[:4],
+            _wind_series(w),
             math.radians(w.angle_deg),
             self._aero_tab,
             self._p,
