@@ -26,6 +26,8 @@ SPEED_ENV = "railwind/SpeedAdvisory-v0"
 ADVERSARY_ENV = "railwind/AdversarialWind-v0"
 ALGOS = ("ppo", "ppo_lagrangian", "sac", "ppo_lag", "sac_lag")
 INDEX_KEYS = ("derailment_quotient", "offload_factor", "overturn_factor")
+#: ``wrapper_kwargs.mode`` of :class:`TargetSpeedWrapper`.
+ADVICE_MODES = ("absolute", "residual", "residual_hold")
 
 # Keys of a hyperparameter entry that configure the harness, not the SB3 constructor.
 HARNESS_KEYS = frozenset(
@@ -132,6 +134,9 @@ class TargetSpeedWrapper(gym.Wrapper):
         mode: str = "absolute",
         residual_rule: str | None = None,
         residual_scale: float = 0.3,
+        hold_bias: float = 0.5,
+        *,
+        env_id: str | None = None,
     ) -> None:
         super().__init__(env)
         inner = env.unwrapped
@@ -148,28 +153,37 @@ class TargetSpeedWrapper(gym.Wrapper):
                 f"min_speed_kmh={min_speed_kmh!r} must be in [0, max_speed_kmh="
                 f"{inner.config['max_speed_kmh']!r})"
             )
-        if mode not in ("absolute", "residual"):
-            raise ValueError(f"mode={mode!r} is not one of 'absolute', 'residual'")
-        if mode == "residual" and not residual_rule:
-            raise ValueError("mode='residual' needs residual_rule (e.g. 'cwc_m0.3')")
+        if mode not in ADVICE_MODES:
+            raise ValueError(f"mode={mode!r} is not one of {', '.join(map(repr, ADVICE_MODES))}")
+        if mode != "absolute" and not residual_rule:
+            raise ValueError(f"mode={mode!r} needs residual_rule (e.g. 'cwc_m0.3')")
         if not 0.0 < float(residual_scale) <= 1.0:
             raise ValueError(f"residual_scale={residual_scale!r} must be in (0, 1]")
-        self.mode, self.residual_scale = mode, float(residual_scale)
+        if mode == "residual_hold" and not self.native:
+            raise ValueError("mode='residual_hold' needs an env with a hold (SpeedAdvisory-v1)")
+        if not 0.0 <= float(hold_bias) <= 1.0:
+            raise ValueError(f"hold_bias={hold_bias!r} must be in [0, 1]")
+        self.mode, self.residual_scale, self.hold_bias = mode, float(residual_scale), float(hold_bias)
         self.rule = None
-        if mode == "residual":
+        if mode != "absolute":
             from agents.baselines import build_rule
 
-            spec = inner.spec.id if inner.spec else None
+            spec = inner.spec.id if inner.spec else env_id  # a native vector's envs have no spec
             self.rule = build_rule(str(residual_rule), env_id=spec, level=inner.config.get("level"))
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        n_act = 2 if mode == "residual_hold" else 1
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self._obs: np.ndarray | None = None
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
         self._obs = obs
-        if self.rule is not None and hasattr(self.rule, "begin_episode"):
-            self.rule.begin_episode(kwargs.get("seed"), self)  # a latched rule decides anew
+        self._begin(kwargs.get("seed"))
         return obs, info
+
+    def _begin(self, seed: int | None = None) -> None:
+        """A new episode (after the env's reset): a latched rule decides anew."""
+        if self.rule is not None and hasattr(self.rule, "begin_episode"):
+            self.rule.begin_episode(seed, self)
 
     def step(self, action: Any):
         obs, r, term, trunc, info = self.env.step(self.action(action))
@@ -182,8 +196,12 @@ class TargetSpeedWrapper(gym.Wrapper):
         return min(v, cap)
 
     def target_ms(self, action: np.ndarray) -> float | None:
-        """The advised speed [m/s] of ``action``; None: hold (the residual's rule holds)."""
-        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        """The advised speed [m/s] of ``action``; None: hold (the residual's rule holds, or in
+        ``residual_hold`` mode the policy's hold preference says so)."""
+        flat = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        a = float(flat[0])
+        if self.mode == "residual_hold":
+            return self._residual_hold_ms(a, float(flat[1]))
         if self.mode == "residual":
             v_rule = self.rule.advised_speed_ms(self._obs, self)
             if v_rule is None:
@@ -192,6 +210,22 @@ class TargetSpeedWrapper(gym.Wrapper):
         else:
             v = self.min_speed_ms + 0.5 * (a + 1.0) * (self.max_speed_ms - self.min_speed_ms)
         return v if self.native else self._cap(v)
+
+    def _residual_hold_ms(self, a_speed: float, a_hold: float) -> float | None:
+        """``residual_hold``: hold iff ``a_hold + b > 0`` with b = +hold_bias where the rule
+        holds and -hold_bias where it runs, so a = 0 is the rule's decision; the decision is
+        taken while a hold is possible and kept once the train holds. Running where the rule
+        would hold, the residual applies to the lowest speed."""
+        inner = self.env.unwrapped
+        v_rule = self.rule.advised_speed_ms(self._obs, self)
+        if inner._holding:  # a hold once begun is kept (no train is released half-braked)
+            return None
+        if inner.hold_available():
+            bias = self.hold_bias if v_rule is None else -self.hold_bias
+            if a_hold + bias > 0.0:
+                return None
+        base = self.min_speed_ms if v_rule is None else min(v_rule, self.max_speed_ms)
+        return max(self.min_speed_ms, base * (1.0 + self.residual_scale * a_speed))
 
     def hold_action(self) -> np.ndarray:
         """The env's hold request (v1); ValueError on an env without a hold."""
@@ -302,7 +336,7 @@ def make_env(
     """One env: ``gym.make`` -> (target speed) -> (chance cost) -> index maxima -> Monitor.
 
     The adversary keeps its own action space (gusts); v0 gets the :class:`TargetSpeedWrapper`
-    always, v1 (whose action is an advised speed already) only in residual mode. ``chance_cost``
+    always, v1 (whose action is an advised speed already) only in the residual modes. ``chance_cost``
     adds :class:`ChanceCostWrapper` (for v0, whose cost counts criterion-steps; v1 has
     ``cost_mode = "chance"`` itself).
     """
@@ -312,7 +346,7 @@ def make_env(
     wk = dict(wrapper_kwargs or {})
     if is_speed_env(env_id):
         native = hasattr(env.unwrapped, "action_for_speed")
-        if not native or wk.get("mode", "absolute") == "residual":
+        if not native or wk.get("mode", "absolute") != "absolute":
             env = TargetSpeedWrapper(env, **wk)
     if chance_cost:
         env = ChanceCostWrapper(env, float(config.get("cost_limit", 0.8)))
@@ -339,6 +373,129 @@ def make_vec_env(
     venv = SubprocVecEnv(fns, start_method="forkserver") if subproc else DummyVecEnv(fns)
     venv.seed(seed)
     return venv
+
+
+#: Native training envs of run ``seed`` start from ``reset(seed=NATIVE_SEED_STRIDE * seed + i)``
+#: (env i), then draw from each env's own stream: runs of different seeds share no env stream,
+#: and every seed stays below the held-out range (>= 100000).
+NATIVE_SEED_STRIDE = 1000
+#: Training seeds for validation (agents/validate.py): never a native run's first seed.
+VALIDATION_SEEDS = (99000, 100000)
+
+
+def is_native_vec_env(env_id: str) -> bool:
+    """Whether ``env_id`` has the native vector env (SpeedAdvisory-v1 and its level aliases)."""
+    return is_speed_env(env_id) and env_id.endswith("-v1")
+
+
+def make_native_vec_env(
+    env_id: str,
+    config: dict[str, Any],
+    n_envs: int,
+    seed: int,
+    wrapper_kwargs: dict[str, Any] | None = None,
+    threads: int = 1,
+):
+    """The SB3 vector env of SpeedAdvisory-v1 on the native vector env (one batched physics
+    call per step, :mod:`railwind.envs.sb3_vec`): native env -> (advice modes of
+    :class:`TargetSpeedWrapper`, per env) -> episode index maxima -> VecMonitor.
+
+    Seeds: env i starts at ``reset(seed=NATIVE_SEED_STRIDE * seed + i)``; ValueError if that
+    could reach the validation seeds (:data:`VALIDATION_SEEDS`) or the held-out ones (>= 100000)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from railwind.envs.sb3_vec import make_sb3_vec_env
+
+    if not is_native_vec_env(env_id):
+        raise ValueError(f"env {env_id!r} has no native vector env (SpeedAdvisory-v1 has)")
+    base = NATIVE_SEED_STRIDE * int(seed)
+    if seed < 0 or n_envs > NATIVE_SEED_STRIDE or base + n_envs > VALIDATION_SEEDS[0]:
+        raise ValueError(
+            f"seed={seed!r} with n_envs={n_envs!r} reaches the validation seeds ({VALIDATION_SEEDS[0]}+) "
+            f"or the held-out ones (>= 100000); use 0 <= seed < {VALIDATION_SEEDS[0] // NATIVE_SEED_STRIDE} "
+            f"and n_envs <= {NATIVE_SEED_STRIDE}"
+        )
+    cfg = {**config}
+    level_alias = {"SpeedAdvisoryL0-v1": 0, "SpeedAdvisoryL1-v1": 1, "SpeedAdvisoryL2-v1": 2}
+    short = env_id.split("/")[-1]
+    if short in level_alias:
+        cfg["level"] = level_alias[short]
+    venv = make_sb3_vec_env(n_envs, seed=base, config=cfg, threads=threads)
+    wk = dict(wrapper_kwargs or {})
+    venv = VecEpisodeStats(venv)
+    if wk.get("mode", "absolute") != "absolute":
+        venv = VecAdvice(venv, wk, env_id)
+    return VecMonitor(venv, info_keywords=("episode_cost",))
+
+
+def _native(venv):
+    """The :class:`railwind.envs.sb3_vec.NativeVecEnv` under SB3 vector-env wrappers."""
+    from railwind.envs.sb3_vec import NativeVecEnv
+
+    while not isinstance(venv, NativeVecEnv):
+        venv = venv.venv
+    return venv
+
+
+def _vec_env_wrapper_base():
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    return VecEnvWrapper
+
+
+class VecAdvice(_vec_env_wrapper_base()):
+    """The advice modes of :class:`TargetSpeedWrapper` on a native vector env: one wrapper
+    object per env (over the vector's own env object), so the mapping from the policy's action
+    to the env's action is that of the single env, bit for bit."""
+
+    def __init__(self, venv, wrapper_kwargs: dict[str, Any], env_id: str) -> None:
+        envs = _native(venv).venv.envs  # NativeVecEnv -> SpeedAdvisoryV1VectorEnv -> its envs
+        self.advisors = [TargetSpeedWrapper(e, **wrapper_kwargs, env_id=env_id) for e in envs]
+        super().__init__(venv, action_space=self.advisors[0].action_space)
+        self._obs: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self._obs = self.venv.reset()
+        for w in self.advisors:
+            w._begin()
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        out = np.empty((self.num_envs, 1), dtype=np.float32)
+        for i, w in enumerate(self.advisors):
+            w._obs = self._obs[i]
+            out[i] = w.action(actions[i])
+        self.venv.step_async(out)
+
+    def step_wait(self):
+        obs, rew, dones, infos = self.venv.step_wait()
+        self._obs = obs
+        for i in np.flatnonzero(dones):
+            self.advisors[i]._begin()
+        return obs, rew, dones, infos
+
+
+class VecEpisodeStats(_vec_env_wrapper_base()):
+    """:class:`EpisodeStatsWrapper` for a vector env: the running maxima of the three indices
+    in every info (``max_<index>``), so an episode's last info carries them."""
+
+    def reset(self) -> np.ndarray:
+        obs = self.venv.reset()
+        self._max = np.zeros((self.num_envs, len(INDEX_KEYS)))
+        for i, info in enumerate(_native(self.venv).reset_infos):
+            self._max[i] = [float(info.get(k, 0.0)) for k in INDEX_KEYS]
+        return obs
+
+    def step_wait(self):
+        obs, rew, dones, infos = self.venv.step_wait()
+        for i, info in enumerate(infos):
+            now = np.array([float(info[k]) for k in INDEX_KEYS])
+            self._max[i] = np.maximum(self._max[i], now)
+            info.update({f"max_{k}": float(v) for k, v in zip(INDEX_KEYS, self._max[i], strict=True)})
+            if dones[i]:
+                reset = _native(self.venv).reset_infos[i]
+                self._max[i] = [float(reset.get(k, 0.0)) for k in INDEX_KEYS]
+        return obs, rew, dones, infos
 
 
 class _EnvFn:
@@ -455,6 +612,8 @@ def make_episode_log_callback():
                             "return": float(ep["r"]),
                             "length": int(ep["l"]),
                             "episode_cost": float(info.get("episode_cost", 0.0)),
+                            "importance_weight": float(info.get("importance_weight", 1.0)),
+                            "outcome": str(info.get("outcome", "")),
                             **{f"max_{k}": float(info.get(f"max_{k}", float("nan"))) for k in INDEX_KEYS},
                         }
                     )

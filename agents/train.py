@@ -17,8 +17,13 @@ return, length, episode cost, index maxima), ``progress.csv`` (SB3 logger),
 ``train_summary.json`` (wall time, env-steps/s) and, for the Lagrangian algorithms,
 ``lagrange.csv`` (lambda and the training episode cost J_c per update).
 
-Seeds: the run's vector env is seeded with ``seed + rank`` (then each env's own stream), so
-training never calls ``reset(seed=s)`` with an evaluation seed (s >= 100000, ``evaluate.py``).
+Vector env: SpeedAdvisory-v1 trains on its native vector env (all trains' physics in one batched
+call, :func:`agents.common.make_native_vec_env`) unless ``--vec dummy`` or ``--subproc``.
+
+Seeds: the native vector env's env i starts at ``reset(seed=1000 * seed + i)``, the DummyVecEnv's
+at ``seed + i``, then each env's own stream, so training never calls ``reset(seed=s)`` with an
+evaluation seed (s >= 100000, ``evaluate.py``). ``--validate N`` runs the deterministic policy on
+the training seeds 99000 + i after training (``validation.json``).
 """
 
 from __future__ import annotations
@@ -47,9 +52,11 @@ from agents.common import (  # noqa: E402
     apply_env_overrides,
     cost_penalty_vec_env,
     env_config,
+    is_native_vec_env,
     load_hyperparams,
     make_episode_log_callback,
     make_lagrange_callback,
+    make_native_vec_env,
     make_vec_env,
     with_level,
 )
@@ -93,7 +100,22 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="default agents/runs/<algo>_<seed> (<algo>_adversary_<seed> for the adversary)",
     )
-    p.add_argument("--subproc", action="store_true", help="SubprocVecEnv (forkserver)")
+    p.add_argument("--subproc", action="store_true", help="SubprocVecEnv (forkserver); implies --vec dummy")
+    p.add_argument(
+        "--vec",
+        choices=("auto", "native", "dummy"),
+        default="auto",
+        help="vector env: native (SpeedAdvisory-v1's batched physics, the default there), "
+        "dummy (SB3 DummyVecEnv of single envs, the default elsewhere)",
+    )
+    p.add_argument(
+        "--validate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="after training, run the deterministic policy on N training seeds (99000 + i, "
+        "the evaluation climate) and write validation.json (SpeedAdvisory-v1)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (1: runs share the CPU)")
     p.add_argument("--quiet", action="store_true")
     return p
@@ -138,15 +160,19 @@ def main(argv: list[str] | None = None) -> int:
         "python agents/train.py " + " ".join(shlex.quote(a) for a in cmd) + "\n", "utf-8"
     )
 
-    venv = make_vec_env(
-        args.env,
-        cfg,
-        n_envs,
-        args.seed,
-        hp.get("wrapper_kwargs"),
-        args.subproc,
-        chance_cost=bool(hp.get("chance_cost", False)),
-    )
+    native = args.vec == "native" or (args.vec == "auto" and not args.subproc and is_native_vec_env(args.env))
+    if native:
+        venv = make_native_vec_env(args.env, cfg, n_envs, args.seed, hp.get("wrapper_kwargs"))
+    else:
+        venv = make_vec_env(
+            args.env,
+            cfg,
+            n_envs,
+            args.seed,
+            hp.get("wrapper_kwargs"),
+            args.subproc,
+            chance_cost=bool(hp.get("chance_cost", False)),
+        )
     penalty = None
     if args.algo == "ppo_lagrangian":
         penalty = venv = cost_penalty_vec_env(venv)
@@ -186,12 +212,46 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": round(wall, 1),
         "cpu_s": round(cpu, 1),
         "steps_per_s": round(model.num_timesteps / wall, 1),
+        "steps_per_cpu_s": round(model.num_timesteps / max(cpu, 1e-9), 1),
+        "vec_env": "native" if native else ("subproc" if args.subproc else "dummy"),
+        **_tail_summary(lag_rows, episodes.rows),
         "load_avg_1min_at_end": round(os.getloadavg()[0], 2),
     }
     (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1) + "\n", "utf-8")
     venv.close()
+    if args.validate > 0:
+        from agents.validate import validate_run
+
+        val = validate_run(run_dir, args.validate)
+        (run_dir / "validation.json").write_text(json.dumps(val, indent=1) + "\n", "utf-8")
+        print(f"validation on {args.validate} training seeds: {val['summary']}")
     print(f"saved {run_dir} ({model.num_timesteps} steps in {wall:.0f} s, {summary['steps_per_s']} steps/s)")
     return 0
+
+
+def _tail_summary(lag_rows: list[dict] | None, episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """The multiplier and the training cost over the last 20 % of training: lambda's range,
+    the range of the windowed J_c the multiplier saw, and the importance-weighted violation
+    rate of all episodes that ended in that stretch (the evaluation-climate estimate)."""
+    import numpy as np
+
+    out: dict[str, Any] = {}
+    if episodes:
+        t_end = episodes[-1]["timesteps"]
+        tail = [e for e in episodes if e["timesteps"] > 0.8 * t_end]
+        c = np.array([e["episode_cost"] for e in tail])
+        w = np.array([e.get("importance_weight", 1.0) for e in tail])
+        out["tail_episodes"] = len(tail)
+        out["tail_cost_weighted"] = round(float(np.sum(c * w) / np.sum(w)), 5)
+        out["tail_cost_unweighted"] = round(float(c.mean()), 5)
+    if lag_rows:
+        t_end = lag_rows[-1]["timesteps"]
+        tail = [r for r in lag_rows if r["timesteps"] > 0.8 * t_end]
+        lam = [r["lambda"] for r in tail]
+        jc = [r["episode_cost"] for r in tail]
+        out["tail_lambda_min_max_last"] = [round(min(lam), 4), round(max(lam), 4), round(lam[-1], 4)]
+        out["tail_jc_min_max_mean"] = [round(min(jc), 5), round(max(jc), 5), round(float(np.mean(jc)), 5)]
+    return out
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
