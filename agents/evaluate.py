@@ -12,6 +12,14 @@ Policies: the rule names of :mod:`agents.baselines` (``line_speed``, ``fixed_<km
 ``cwc_m<margin>``, ``tuned_rule``, ``hold_always``, ``oracle``), ``random_gust`` (adversary env),
 or a run/model folder written by ``train.py`` (model.zip + vecnormalize.pkl), given by its path.
 
+**Engines** (``--engine``; SpeedAdvisory-v1). ``auto`` (default): the latched rules and the
+oracle are lookups in the outcome table of constant advice (:mod:`agents.outcomes`, replayed
+lazily in batches and cached under ``--outcome-cache``), and model folders run ``--lanes``
+episodes at once with one batched kernel call per control step (:mod:`agents.rollouts`); both
+give the rows of the per-episode path bit for bit (``tests/agents/test_outcomes.py``).
+``episode``: every policy episode by episode on the scalar kernel (``--workers`` processes),
+as before; other envs, ``random_gust`` and ``--record`` always take this path.
+
 **Seeds.** Every policy meets the same episodes: episode i is ``reset(seed=base_seed + i)``.
 Held-out seeds are ``>= 100000`` (default base seed 100000); training uses seeds below that
 (the training vector envs are seeded with the run's seed + rank, ``agents/tune_rule.py`` fits
@@ -200,6 +208,67 @@ def _episode_row(
     }
 
 
+def fast_rows(
+    args: argparse.Namespace, cfg: dict[str, Any], wk: dict[str, Any] | None, seeds: list[int]
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """The rows of the policies the fast engines serve (``--engine auto`` on v1, module doc):
+    latched rules and the oracle from the outcome table, models by batched rollouts. Returns
+    them and the specs left for the per-episode path."""
+    from agents.baselines import _is_v1
+    from agents.outcomes import DEFAULT_CACHE_DIR, OutcomeTable, is_latched
+    from agents.rollouts import LaneRunner, run_model
+
+    if args.engine == "episode" or not _is_v1(args.env) or args.record:
+        return [], list(args.policies)
+    cache = args.outcome_cache or DEFAULT_CACHE_DIR
+    cache = None if str(cache).lower() == "none" else cache
+    rows: list[dict[str, Any]] = []
+    rest: list[str] = []
+    table, runner = None, None
+    for spec in args.policies:
+        policy = None if spec == "random_gust" else _cached_policy(spec, args.env, args.level)
+        mode = dict(wrapper_kwargs_for(spec, wk) or {}).get("mode", "absolute")
+        if policy is not None and is_latched(policy):
+            if table is None:
+                table = OutcomeTable(args.env, cfg, cache, lanes=args.lanes, threads=args.threads)
+            if hasattr(policy, "configure"):
+                policy.configure(cfg)
+            rows += table.policy_rows(spec, policy, seeds)
+        elif is_model_spec(spec) and mode in ("absolute", "residual"):
+            import torch
+
+            torch.set_num_threads(1)
+            runner = runner or LaneRunner(args.env, cfg, lanes=args.lanes, threads=args.threads)
+            policy.check_env(runner.made[0])
+            out = run_model(policy, runner, seeds, wrapper_kwargs_for(spec, wk), args.predict)
+            for s in seeds:
+                e = out[s]
+                rows.append(
+                    _episode_row(
+                        spec,
+                        s,
+                        e["ret"],
+                        e["steps"],
+                        False,
+                        e["worst_start"],
+                        e["info"],
+                        runner.route_length_m,
+                    )
+                )
+        else:
+            rest.append(spec)
+    if table is not None:
+        print(
+            f"outcome table: {table.replays} replays ({table.replay_steps} env steps) in "
+            f"{table.replay_s:.1f} s; {len(table.rows)} rows in {table.path}",
+            file=sys.stderr,
+        )
+        table.close()
+    if runner is not None:
+        runner.close()
+    return rows, rest
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description="Evaluate agents and baselines on held-out, paired seeds.")
     p.add_argument("--policies", nargs="+", default=[])
@@ -239,6 +308,28 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: tuned_rule if evaluated, else the first rule)",
     )
     p.add_argument("--workers", type=int, default=2, help="processes (forkserver); 1: in-process")
+    p.add_argument(
+        "--engine",
+        default="auto",
+        choices=("auto", "episode"),
+        help="auto: outcome table for latched rules and the oracle, batched rollouts for models "
+        "(SpeedAdvisory-v1); episode: every policy episode by episode",
+    )
+    p.add_argument("--lanes", type=int, default=16, help="episodes stepped together (engine auto)")
+    p.add_argument("--threads", type=int, default=2, help="batched-kernel threads (engine auto)")
+    p.add_argument(
+        "--predict",
+        default="row",
+        choices=("row", "batch"),
+        help="models: row = the per-episode call per lane (bit-identical), batch = one "
+        "model.predict on the stacked observations (equal to a float32 ulp)",
+    )
+    p.add_argument(
+        "--outcome-cache",
+        default=None,
+        metavar="DIR",
+        help="folder of the outcome tables (default agents/data/outcomes); 'none': in memory",
+    )
     p.add_argument("--out", default="agents/results/eval")
     p.add_argument("--json", action="store_true", help="print a JSON list of per-policy results last")
     p.add_argument(
@@ -304,13 +395,13 @@ def main(argv: list[str] | None = None) -> int:
         if spec != "random_gust":
             build_policy(spec, args.env, args.level)
     seeds = [args.base_seed + i for i in range(args.episodes)]
+    t0 = time.perf_counter()
+    rows, rest = fast_rows(args, cfg, wk, seeds)
     n_chunks = max(1, min(args.workers * 2, args.episodes))
     chunks = [seeds[i::n_chunks] for i in range(n_chunks)]
-    jobs = [(spec, chunk) for spec in args.policies for chunk in chunks if chunk]
-    t0 = time.perf_counter()
-    rows: list[dict[str, Any]] = []
+    jobs = [(spec, chunk) for spec in rest for chunk in chunks if chunk]
     if args.record:
-        for spec in args.policies:
+        for spec in rest:
             rows += run_episodes(spec, args.env, args.level, cfg, wk, seeds[:1], args.record)
         jobs = [(spec, [s for s in chunk if s != seeds[0]]) for spec, chunk in jobs]
         jobs = [j for j in jobs if j[1]]
