@@ -224,16 +224,15 @@ def fast_rows(
     cache = None if str(cache).lower() == "none" else cache
     rows: list[dict[str, Any]] = []
     rest: list[str] = []
+    latched: list[tuple[str, Any]] = []
     table, runner = None, None
     for spec in args.policies:
         policy = None if spec == "random_gust" else _cached_policy(spec, args.env, args.level)
         mode = dict(wrapper_kwargs_for(spec, wk) or {}).get("mode", "absolute")
         if policy is not None and is_latched(policy):
-            if table is None:
-                table = OutcomeTable(args.env, cfg, cache, lanes=args.lanes, threads=args.threads)
             if hasattr(policy, "configure"):
                 policy.configure(cfg)
-            rows += table.policy_rows(spec, policy, seeds)
+            latched.append((spec, policy))
         elif is_model_spec(spec) and mode in ("absolute", "residual"):
             import torch
 
@@ -241,22 +240,17 @@ def fast_rows(
             runner = runner or LaneRunner(args.env, cfg, lanes=args.lanes, threads=args.threads)
             policy.check_env(runner.made[0])
             out = run_model(policy, runner, seeds, wrapper_kwargs_for(spec, wk), args.predict)
+            length = runner.route_length_m
             for s in seeds:
                 e = out[s]
                 rows.append(
-                    _episode_row(
-                        spec,
-                        s,
-                        e["ret"],
-                        e["steps"],
-                        False,
-                        e["worst_start"],
-                        e["info"],
-                        runner.route_length_m,
-                    )
+                    _episode_row(spec, s, e["ret"], e["steps"], False, e["worst_start"], e["info"], length)
                 )
         else:
             rest.append(spec)
+    if latched:  # all rules' replays in one batch, then the oracle's search
+        table = OutcomeTable(args.env, cfg, cache, lanes=args.lanes, threads=args.threads)
+        rows += table.rows_for(latched, seeds)
     if table is not None:
         print(
             f"outcome table: {table.replays} replays ({table.replay_steps} env steps) in "

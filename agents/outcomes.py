@@ -304,20 +304,33 @@ class OutcomeTable:
         self._replay(jobs, follow=lambda job: [j for j in [advance(job.seed, job.tag)] if j is not None])
         return {int(s): best[int(s)] for s in seeds}
 
-    def policy_rows(self, spec: str, policy: Any, seeds: Sequence[int]) -> list[dict[str, Any]]:
-        """``evaluate.py``'s rows of a latched ``policy`` on ``seeds``, from the table."""
+    def rows_for(self, policies: Sequence[tuple[str, Any]], seeds: Sequence[int]) -> list[dict[str, Any]]:
+        """``evaluate.py``'s rows of latched policies ``(spec, policy)`` on ``seeds``, from the
+        table: the replays of every rule in one batch, then the oracle's search."""
+        from agents.baselines import OraclePolicy
         from agents.report import group_of, policy_label
 
-        actions = self.latched_actions(policy, seeds)
-        self.ensure(actions.items())
-        label = policy_label(spec)
+        actions: dict[str, dict[int, np.ndarray]] = {}
+        for spec, policy in sorted(policies, key=lambda p: isinstance(p[1], OraclePolicy)):
+            if not isinstance(policy, OraclePolicy):
+                actions[spec] = self.latched_actions(policy, seeds)
+                continue
+            self.ensure(pair for a in actions.values() for pair in a.items())
+            actions[spec] = self.oracle_actions(seeds)
+        self.ensure(pair for a in actions.values() for pair in a.items())
         out = []
-        for s in seeds:
-            r = self.row(s, actions[s])
-            out.append(
-                {"policy": label, "group": group_of(label), "seed": int(s), **{k: r[k] for k in ROW_KEYS}}
-            )
+        for spec, _ in policies:
+            label = policy_label(spec)
+            for s in seeds:
+                r = self.row(s, actions[spec][s])
+                out.append(
+                    {"policy": label, "group": group_of(label), "seed": int(s), **{k: r[k] for k in ROW_KEYS}}
+                )
         return out
+
+    def policy_rows(self, spec: str, policy: Any, seeds: Sequence[int]) -> list[dict[str, Any]]:
+        """``evaluate.py``'s rows of one latched ``policy`` on ``seeds``, from the table."""
+        return self.rows_for([(spec, policy)], seeds)
 
     def close(self) -> None:
         self.save()
