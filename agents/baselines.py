@@ -159,14 +159,25 @@ SOURCES = ("mean", "gust", "forecast")
 
 
 class TunedRule(LatchedRule):
-    """The CWC rule on a level's information, one wind margin per direction band and load.
+    """The CWC rule on a level's information, wind margins per source, direction band and load.
 
-    Posts the highest grid speed V with U_crit(V, theta, load) >= (1 + m) U_info, else holds;
-    m = ``margins[2 * load_index + band]`` (load 0 empty, 1 loaded; band 0 for abs(abs(theta)
-    - 90) < 15 deg, else 1) and U_info the wind of ``source``: ``mean`` (anemometer, levels 0
-    and 2), ``gust`` (its 3-s gust), ``forecast`` (level 1: the warning channel's peak
-    cross-wind of the next T_f over abs(sin theta), a wind speed as the curve's). Fitted by
-    ``agents/tune_rule.py`` on training seeds.
+    Posts the highest grid speed V with U_crit(V, theta, load) >= need, else holds, where
+    ``need = max over the sources s of (1 + m_s) max(U_s, 0)``; m_s = ``margins_s[2 *
+    load_index + band]`` (load 0 empty, 1 loaded; band 0 for abs(abs(theta) - 90) < 15 deg,
+    else 1; a margin of -1 switches the source off) and U_s the wind of source s: ``mean``
+    (the anemometer's 10-min mean), ``gust`` (its 3-s gust), ``forecast`` (level 1: the
+    warning channel's peak cross-wind of the next T_f over abs(sin theta), a wind speed as the
+    curve's). With the one source ``mean`` and four equal margins m it is ``cwc_m<m>``.
+    Fitted by ``agents/tune_rule.py`` on training seeds.
+
+    Parameters
+    ----------
+    margins : list of 4 float
+        The margins of ``source``.
+    source : str
+        One of :data:`SOURCES`.
+    extra : dict, optional
+        More sources: ``{source: [4 margins]}``.
     """
 
     N_MARGINS = 4
@@ -177,41 +188,62 @@ class TunedRule(LatchedRule):
         source: str = "mean",
         table: str | Path | None = None,
         meta: dict[str, Any] | None = None,
+        extra: dict[str, list[float]] | None = None,
     ) -> None:
         from railwind.envs.rules import CWCRule
 
         super().__init__()
-        if len(margins) != self.N_MARGINS:
-            raise ValueError(f"margins={margins!r}: {self.N_MARGINS} expected (2 bands x 2 loads)")
-        if source not in SOURCES:
-            raise ValueError(f"source={source!r} is not one of {', '.join(SOURCES)}")
-        self.margins = [float(m) for m in margins]
-        self.source = source
+        self.sources: dict[str, list[float]] = {}
+        for src, ms in {source: margins, **dict(extra or {})}.items():
+            if src not in SOURCES:
+                raise ValueError(f"source={src!r} is not one of {', '.join(SOURCES)}")
+            if len(ms) != self.N_MARGINS:
+                raise ValueError(f"margins={ms!r}: {self.N_MARGINS} expected (2 bands x 2 loads)")
+            if any(not math.isfinite(float(m)) or float(m) < -1.0 for m in ms):
+                raise ValueError(f"margins={ms!r} must be finite and >= -1 (-1: the source is off)")
+            self.sources[src] = [float(m) for m in ms]
+        self.margins, self.source = self.sources[source], source
         self.rule = CWCRule(table, margin=0.0)
         self.meta = dict(meta or {})
 
     @classmethod
     def load(cls, path: str | Path) -> TunedRule:
         d = json.loads(Path(path).read_text("utf-8"))
-        return cls(d["margins"], d["source"], d.get("table"), d)
+        return cls(d["margins"], d["source"], d.get("table"), d, d.get("extra_sources"))
 
-    def info_wind_ms(self, first: dict[str, Any]) -> float:
-        if self.source == "forecast":
+    @staticmethod
+    def source_wind_ms(first: dict[str, Any], source: str) -> float:
+        """U of ``source`` [m/s] from a first observation (:func:`first_observation`)."""
+        if source == "forecast":
             s = abs(math.sin(math.radians(first["direction_deg"])))
             return first["forecast_ms"] / max(s, 0.5)
-        return first["wind_mean_ms"] if self.source == "mean" else first["wind_gust_ms"]
+        return first["wind_mean_ms"] if source == "mean" else first["wind_gust_ms"]
+
+    def info_wind_ms(self, first: dict[str, Any]) -> float:
+        return self.source_wind_ms(first, self.source)
+
+    @staticmethod
+    def slot(first: dict[str, Any]) -> int:
+        """Index of the margin for this load and direction band."""
+        band = 0 if abs(abs(first["direction_deg"]) - 90.0) < 15.0 else 1
+        return 2 * (first["load"] == "loaded") + band
 
     def margin_for(self, first: dict[str, Any]) -> float:
-        band = 0 if abs(abs(first["direction_deg"]) - 90.0) < 15.0 else 1
-        return self.margins[2 * (first["load"] == "loaded") + band]
+        return self.margins[self.slot(first)]
+
+    def need_ms(self, first: dict[str, Any]) -> float:
+        """The wind the curve must stand: the largest (1 + m_s) max(U_s, 0) over the sources."""
+        k, need = self.slot(first), 0.0
+        for src, ms in self.sources.items():
+            u = self.source_wind_ms(first, src)
+            if not math.isfinite(u):
+                raise KeyError(f"tuned_rule on {src!r}: the observation has no such wind")
+            need = max(need, (1.0 + ms[k]) * max(u, 0.0))
+        return need
 
     def decide_kmh(self, first: dict[str, Any]) -> float | None:
-        u = self.info_wind_ms(first)
-        if not math.isfinite(u):
-            raise KeyError(f"tuned_rule on {self.source!r}: the observation has no such wind")
         rule = self.rule
-        need = (1.0 + self.margin_for(first)) * max(u, 0.0)
-        ok = np.flatnonzero(rule.u_crit_at(first["direction_deg"], first["load"]) >= need)
+        ok = np.flatnonzero(rule.u_crit_at(first["direction_deg"], first["load"]) >= self.need_ms(first))
         return float(rule.speeds[ok[-1]]) if ok.size else None
 
 

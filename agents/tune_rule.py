@@ -1,25 +1,30 @@
-"""Fit ``tuned_rule``: the CWC rule on a level's information, margins per direction band and load.
+"""Fit ``tuned_rule``: the CWC rule on a level's information, margins per source, band and load.
 
-    python agents/tune_rule.py --env railwind/SpeedAdvisory-v1 --level 1 --seeds 200
+    python agents/tune_rule.py --env railwind/SpeedAdvisory-v1 --level 1 --seeds 1000
 
 The rule (:class:`agents.baselines.TunedRule`) posts one restriction per passage, decided from
-the first observation (a grid speed or the hold), so its outcome on a seed is the outcome of
-that constant action. The fit therefore needs, per TRAINING seed (``reset(seed=10000 + i)``,
-disjoint from the held-out seeds >= 100000 of ``evaluate.py``), the first observation and the
-verdict and trip time of the constant actions the candidates post. They are replayed on
-demand and cached (``agents/data/rule_outcomes_<env>_level<L>.csv``, one row per seed and
-action, so a later fit reuses them): most candidates agree on most seeds (in calm wind every
-one posts the top speed), so a fit costs a few replays per seed, not one per grid speed.
+the first observation (a grid speed or the hold): the highest grid speed whose U_crit stands
+``max over sources s of (1 + m_s) U_s``, with a margin per source, direction band and load.
+The sources are what the learner observes at the level (:data:`SOURCES_BY_LEVEL`): the
+anemometer's mean and gust and, at level 1, the forecast's peak cross-wind.
 
-CMA-ES (``cma``) maximises the mean speed (route length / trip time) subject to a violation
-rate <= ``--limit`` (default 0.01) on those seeds: every feasible candidate ranks above every
-infeasible one, and infeasible ones rank by their violation rate. The Weibull climate is the
-default (the evaluation's); ``--climate uniform`` oversamples strong winds and weights each
-seed by its importance weight.
+Its outcome on a seed is the outcome of that constant action, so every candidate is a lookup
+in the outcome table of :mod:`agents.outcomes` on the TRAINING seeds (``reset(seed=10000 +
+i)``, disjoint from the held-out seeds >= 100000 of ``evaluate.py``), in the evaluation's env
+config (its Weibull climate). The pairs a generation of candidates asks for and the table lacks
+are replayed in one batch (cached on disk, so a later fit reuses them).
 
-Writes ``agents/data/tuned_rule_<env>_level<L>.json`` (the margins, the information source,
-the training figures, the command and the wall time), which ``evaluate.py`` loads as
-``tuned_rule``.
+**Objective.** Maximise the mean speed (``evaluate.py``'s: route length / trip time per episode,
+a hold's trip time with its delay; so a hold counts as a slow passage) subject to a violation
+rate <= ``--limit`` on the training seeds (default 0.007: below the 1 % of the issue, so the
+rule keeps it out of sample). Every feasible candidate ranks above every infeasible one; the
+infeasible rank by their violation rate. CMA-ES (``cma``) starts from the fastest plain CWC
+margin that meets the limit on the same seeds (``cwc_m<m>``: the mean source with four equal
+margins, the others off), and that start is scored exactly, so the fit is at least as good as
+every ``cwc_m<m>`` of the scan on the training seeds.
+
+Writes ``agents/data/tuned_rule_<env>_level<L>.json`` (the margins, the training figures, the
+plain-CWC scan, the command and the wall time), which ``evaluate.py`` loads as ``tuned_rule``.
 """
 
 from __future__ import annotations
@@ -37,170 +42,200 @@ if __package__ in (None, ""):
 
 import numpy as np  # noqa: E402
 
-from agents.baselines import TUNED_DIR, TunedRule, env_slug, first_observation, tuned_rule_path  # noqa: E402
+from agents.baselines import TunedRule, first_observation, tuned_rule_path  # noqa: E402
 
 TRAIN_BASE_SEED = 10_000  # training seeds of the rule; evaluation seeds start at 100000
-SOURCE_BY_LEVEL = {0: "mean", 1: "forecast", 2: "mean"}
-FIRST_KEYS = ("wind_mean_ms", "wind_gust_ms", "forecast_ms", "direction_deg", "load")
+#: The information each level's learner observes (the default observation blocks).
+SOURCES_BY_LEVEL = {0: ("mean",), 1: ("mean", "gust", "forecast"), 2: ("mean", "gust")}
+OFF = -1.0  # a margin of -1: (1 + m) U = 0, the source never binds
+LAYOUT = "[empty, abs(abs(theta) - 90) < 15 deg; empty, else; loaded, < 15; loaded, else]; -1: off"
+OBJECTIVE = "max mean speed (route length / trip time, a hold with its delay) s.t. violations <= limit"
+CWC_SCAN = tuple(round(0.05 * i, 2) for i in range(0, 25))  # 0 ... 1.2
 
 
-def cache_path(env_id: str, level: int, climate: str) -> Path:
-    suffix = "" if climate == "weibull" else f"_{climate}"
-    return TUNED_DIR / f"rule_outcomes_{env_slug(env_id)}_level{level}{suffix}.csv"
+class Candidates:
+    """The rule's decisions on the training seeds, vectorised: per seed the U of each source,
+    the margin slot and U_crit at each grid speed; the same arithmetic as
+    :meth:`TunedRule.need_ms` (``(1 + m) * max(U, 0)``, then the maximum), so the same bits."""
+
+    def __init__(self, table: Any, seeds: list[int], sources: tuple[str, ...]) -> None:
+        from agents.common import speed_action
+        from railwind.envs.rules import CWCRule
+        from railwind.envs.speed_advisory_v1 import HOLD_ACTION
+
+        self.table, self.seeds, self.sources = table, list(seeds), tuple(sources)
+        rule = CWCRule(None, margin=0.0)
+        env = table.env
+        firsts = [first_observation(o, env) for o in table.first_obs(self.seeds).values()]
+        self.u = np.array([[max(TunedRule.source_wind_ms(f, s), 0.0) for s in sources] for f in firsts])
+        self.slot = np.array([TunedRule.slot(f) for f in firsts])
+        self.u_crit = np.stack([rule.u_crit_at(f["direction_deg"], f["load"]) for f in firsts])
+        self.speeds = rule.speeds
+        self.actions = [speed_action(env, float(v) / 3.6) for v in self.speeds]
+        self.actions.append(np.array([HOLD_ACTION], dtype=np.float32))  # index len(speeds): hold
+
+    def margins(self, x: np.ndarray) -> dict[str, list[float]]:
+        x = np.asarray(x, dtype=float).reshape(len(self.sources), TunedRule.N_MARGINS)
+        return {s: [float(v) for v in row] for s, row in zip(self.sources, x, strict=True)}
+
+    def choice(self, x: np.ndarray) -> np.ndarray:
+        """Per seed the index of the posted grid speed (len(speeds): hold)."""
+        m = np.asarray(x, dtype=float).reshape(len(self.sources), TunedRule.N_MARGINS)
+        need = np.zeros(len(self.seeds))
+        for j in range(len(self.sources)):
+            need = np.maximum(need, (1.0 + m[j, self.slot]) * self.u[:, j])
+        ok = self.u_crit >= need[:, None]
+        last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
+        return np.where(ok.any(axis=1), last, len(self.speeds))
+
+    def pairs(self, choices: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        return [(s, self.actions[c]) for s, c in zip(self.seeds, choices, strict=True)]
+
+    def figures(self, choices: np.ndarray) -> tuple[float, float, float]:
+        """(violation rate, mean speed [km/h], mean trip time [s]) of per-seed choices."""
+        rows = [self.table.row(s, a) for s, a in self.pairs(choices)]
+        viol = float(np.mean([r["violation"] for r in rows]))
+        speed = float(np.mean([r["mean_speed_kmh"] for r in rows]))
+        return viol, speed, float(np.nanmean([r["trip_time_s"] for r in rows]))
 
 
-class OutcomeCache:
-    """Per (training seed, constant action): violated, trip time; per seed: the first
-    observation (what the rule reads) and the importance weight. Replays on demand."""
-
-    def __init__(self, env_id: str, level: int, climate: str, path: Path) -> None:
-        import gymnasium as gym
-        import pandas as pd
-
-        self.env = gym.make(env_id, level=level, terminate_on_violation=True, wind_climate=climate)
-        self.path = path
-        self.rows: dict[tuple[int, str], dict[str, Any]] = {}
-        self.first: dict[int, dict[str, Any]] = {}
-        self.replays = 0
-        if path.is_file():
-            for r in pd.read_csv(path).to_dict("records"):
-                r["action"] = str(r["action"])
-                self.rows[(int(r["seed"]), r["action"])] = r
-                self.first.setdefault(int(r["seed"]), r)
-
-    def first_obs(self, seed: int) -> dict[str, Any]:
-        if seed not in self.first:
-            obs, info = self.env.reset(seed=seed)
-            self.first[seed] = {
-                **first_observation(obs, self.env),
-                "seed": seed,
-                "weight": float(info["importance_weight"]),
-            }
-        return self.first[seed]
-
-    def outcome(self, seed: int, action: str) -> dict[str, Any]:
-        from railwind.envs.oracle import rollout_constant
-
-        key = (seed, action)
-        if key not in self.rows:
-            u = self.env.unwrapped
-            a = np.array([-1.0], dtype=np.float32) if action == "hold" else u.action_for_speed(float(action))
-            run = rollout_constant(u, seed, a)
-            self.replays += 1
-            first = self.first_obs(seed)
-            self.rows[key] = {
-                **{k: first[k] for k in (*FIRST_KEYS, "weight")},
-                "seed": seed,
-                "action": action,
-                "violated": bool(run["violated"]) or run["outcome"] not in ("arrived", "held"),
-                "trip_time_s": float(run["trip_time_s"]),
-            }
-            if self.replays % 25 == 0:
-                self.save()  # the replays are the expensive part: keep them on an interrupt
-        return self.rows[key]
-
-    def save(self) -> None:
-        import pandas as pd
-
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        pd.DataFrame(list(self.rows.values())).sort_values(["seed", "action"]).to_csv(self.path, index=False)
+def score(cands: Candidates, xs: list[np.ndarray], limit: float) -> list[tuple[float, float, float, float]]:
+    """(CMA-ES value, violation rate, speed, trip time) of each candidate; the table's missing
+    pairs of the whole generation are replayed in one batch first."""
+    choices = [cands.choice(x) for x in xs]
+    cands.table.ensure(p for c in choices for p in cands.pairs(c))
+    out = []
+    for c in choices:
+        viol, speed, trip = cands.figures(c)
+        out.append((-speed if viol <= limit else 1000.0 * (1.0 + viol - limit), viol, speed, trip))
+    return out
 
 
-def rule_figures(rule: TunedRule, cache: OutcomeCache, seeds: list[int]) -> tuple[float, float]:
-    """(weighted violation rate, weighted mean speed [km/h]) of ``rule`` on ``seeds``. A
-    violating replay stops at its exceedance; its trip time is that of the same action on
-    the other seeds (a constant advice's kinematics do not depend on the wind)."""
-    length = float(cache.env.unwrapped.route.length_m)
-    viol, trip, w = [], [], []
-    for s in seeds:
-        first = cache.first_obs(s)
-        v = rule.decide_kmh(first)
-        r = cache.outcome(s, "hold" if v is None else f"{v:g}")
-        viol.append(float(r["violated"]))
-        trip.append((r["action"], float(r["trip_time_s"])))
-        w.append(float(first["weight"]))
-    by_action: dict[str, list[float]] = {}
-    for r in cache.rows.values():
-        if np.isfinite(r["trip_time_s"]):
-            by_action.setdefault(r["action"], []).append(float(r["trip_time_s"]))
-    speed = []
-    for action, t in trip:
-        if not np.isfinite(t):
-            t = float(np.median(by_action.get(action, [np.nan])))
-        speed.append(3.6 * length / t)
-    wa = np.asarray(w)
-    return float(np.sum(wa * viol) / wa.sum()), float(np.nansum(wa * np.asarray(speed)) / wa.sum())
+def cwc_scan(cands: Candidates, limit: float) -> tuple[list[dict[str, float]], float]:
+    """The plain CWC rule (mean wind, one margin) over :data:`CWC_SCAN` on the training seeds,
+    and the fastest margin that meets ``limit``."""
+    n = len(cands.sources)
+    xs = []
+    for m in CWC_SCAN:
+        x = np.full((n, TunedRule.N_MARGINS), OFF)
+        x[cands.sources.index("mean")] = m
+        xs.append(x.ravel())
+    res = score(cands, xs, limit)
+    scan = [
+        {"margin": m, "violation_rate": v, "mean_speed_kmh": sp, "trip_time_s": tr}
+        for m, (_, v, sp, tr) in zip(CWC_SCAN, res, strict=True)
+    ]
+    feasible = [r for r in scan if r["violation_rate"] <= limit]
+    if not feasible:
+        raise SystemExit(f"no CWC margin in {CWC_SCAN[0]}..{CWC_SCAN[-1]} meets the limit {limit}")
+    return scan, max(feasible, key=lambda r: r["mean_speed_kmh"])["margin"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    import cma
-
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--env", default="railwind/SpeedAdvisory-v1")
     p.add_argument("--level", type=int, default=1)
-    p.add_argument("--seeds", type=int, default=200, help=f"training seeds {TRAIN_BASE_SEED} + i")
-    p.add_argument("--climate", default="weibull", choices=("weibull", "uniform"))
-    p.add_argument("--source", default=None, choices=("mean", "gust", "forecast"))
-    p.add_argument("--limit", type=float, default=0.01)
-    p.add_argument("--x0", type=float, default=0.1)
-    p.add_argument("--sigma0", type=float, default=0.3)
-    p.add_argument("--popsize", type=int, default=8)
-    p.add_argument("--maxiter", type=int, default=20)
+    p.add_argument("--seeds", type=int, default=1000, help=f"training seeds {TRAIN_BASE_SEED} + i")
+    p.add_argument("--base-seed", type=int, default=TRAIN_BASE_SEED)
+    p.add_argument("--sources", nargs="+", default=None, choices=("mean", "gust", "forecast"))
+    p.add_argument("--limit", type=float, default=0.007, help="violation rate allowed on the training seeds")
+    p.add_argument("--sigma0", type=float, default=0.15)
+    p.add_argument("--popsize", type=int, default=12)
+    p.add_argument("--maxiter", type=int, default=40)
     p.add_argument("--seed", type=int, default=1, help="CMA-ES seed")
-    p.add_argument(
-        "--max-seconds",
-        type=float,
-        default=None,
-        help="stop after the generation that passes this wall time (keeps the best so far)",
-    )
+    p.add_argument("--max-seconds", type=float, default=None, help="stop after the generation past this")
+    p.add_argument("--lanes", type=int, default=16)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--outcome-cache", default=None, metavar="DIR", help="default agents/data/outcomes")
     p.add_argument("--out", default=None)
-    a = p.parse_args(argv)
-    source = a.source or SOURCE_BY_LEVEL[a.level]
-    seeds = [TRAIN_BASE_SEED + i for i in range(a.seeds)]
-    cache = OutcomeCache(a.env, a.level, a.climate, cache_path(a.env, a.level, a.climate))
-    t0 = time.perf_counter()
+    return p.parse_args(argv)
 
-    def objective(x: np.ndarray) -> float:
-        viol, speed = rule_figures(TunedRule(list(x), source), cache, seeds)
-        return -speed if viol <= a.limit else 1000.0 * (1.0 + viol - a.limit)
 
+def fit(a: argparse.Namespace, cands: Candidates, x0: np.ndarray, t0: float) -> tuple[np.ndarray, Any, int]:
+    """CMA-ES from ``x0``; the best feasible point seen (x0 included, scored exactly)."""
+    import cma
+
+    best_x, best = x0, score(cands, [x0], a.limit)[0]
     es = cma.CMAEvolutionStrategy(
-        [a.x0] * TunedRule.N_MARGINS,
+        list(x0),
         a.sigma0,
-        {"bounds": [-0.8, 2.0], "popsize": a.popsize, "maxiter": a.maxiter, "seed": a.seed, "verbose": -9},
+        {"bounds": [OFF, 2.0], "popsize": a.popsize, "maxiter": a.maxiter, "seed": a.seed, "verbose": -9},
     )
     while not es.stop() and (a.max_seconds is None or time.perf_counter() - t0 < a.max_seconds):
         xs = es.ask()
-        es.tell(xs, [objective(x) for x in xs])
-        cache.save()  # an interrupted fit keeps its replays
+        res = score(cands, xs, a.limit)
+        es.tell(xs, [r[0] for r in res])
+        for x, r in zip(xs, res, strict=True):
+            if r[0] < best[0]:
+                best_x, best = np.asarray(x, dtype=float), r
         print(
-            f"iteration {es.countiter}: best {es.result.fbest:.2f}, {cache.replays} replays, "
+            f"iteration {es.countiter}: best {best[2]:.2f} km/h at {100 * best[1]:.2f} % "
+            f"(generation {min(r[0] for r in res):.2f}), {cands.table.replays} replays, "
             f"{time.perf_counter() - t0:.0f} s",
             flush=True,
         )
-    best = [float(v) for v in es.result.xbest]
-    viol, speed = rule_figures(TunedRule(best, source), cache, seeds)
-    cache.save()
+    return best_x, es, int(es.countiter)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from agents import evaluate as ev
+    from agents.outcomes import DEFAULT_CACHE_DIR, OutcomeTable
+
+    a = parse_args(argv)
+    sources = tuple(a.sources or SOURCES_BY_LEVEL[a.level])
+    if "mean" not in sources:
+        raise SystemExit("--sources must include mean (the fit starts from the plain CWC rule)")
+    cfg, _ = ev.eval_config(ev.build_parser().parse_args(["--env", a.env, "--level", str(a.level)]))
+    cache = a.outcome_cache or DEFAULT_CACHE_DIR
+    table = OutcomeTable(
+        a.env, cfg, None if str(cache) == "none" else cache, lanes=a.lanes, threads=a.threads
+    )
+    seeds = [a.base_seed + i for i in range(a.seeds)]
+    if seeds[-1] >= ev.HELD_OUT_MIN_SEED:
+        raise SystemExit(f"training seeds must stay below {ev.HELD_OUT_MIN_SEED}")
+    t0 = time.perf_counter()
+    cands = Candidates(table, seeds, sources)
+    scan, m_best = cwc_scan(cands, a.limit)
+    print(f"plain CWC: fastest margin within {a.limit:.3%}: {m_best}", flush=True)
+    x0 = np.full((len(sources), TunedRule.N_MARGINS), OFF)
+    x0[sources.index("mean")] = m_best
+    best_x, es, iters = fit(a, cands, x0.ravel(), t0)
+    margins = cands.margins(best_x)
+    rule = TunedRule(margins["mean"], "mean", extra={k: v for k, v in margins.items() if k != "mean"})
+    posted = [rule.decide_kmh(first_observation(o, table.env)) for o in table.first_obs(seeds).values()]
+    check = np.array(
+        [cands.speeds.size if v is None else int(np.flatnonzero(cands.speeds == v)[0]) for v in posted]
+    )
+    if not np.array_equal(check, cands.choice(best_x)):
+        raise RuntimeError("TunedRule.decide_kmh disagrees with the vectorised fit")
+    viol, speed, trip = cands.figures(check)
     out = {
         "env": a.env,
         "level": a.level,
-        "source": source,
-        "margins": best,
-        "margin_layout": "[empty, abs(abs(theta) - 90) < 15 deg; empty, else; loaded, < 15; loaded, else]",
+        "source": "mean",
+        "margins": margins["mean"],
+        "extra_sources": {k: v for k, v in margins.items() if k != "mean"},
+        "margin_layout": LAYOUT,
+        "objective": OBJECTIVE,
         "limit": a.limit,
-        "climate": a.climate,
+        "climate": cfg.get("wind_climate", "weibull"),
+        "train_seeds": [seeds[0], seeds[-1]],
         "train_violation_rate": viol,
         "train_mean_speed_kmh": speed,
-        "train_seeds": [seeds[0], seeds[-1]],
+        "train_trip_time_s": trip,
+        "train_hold_rate": float(np.mean(check == cands.speeds.size)),
+        "start_cwc_margin": m_best,
+        "cwc_scan": scan,
         "cma_evaluations": int(es.result.evaluations),
-        "cma_iterations": int(es.countiter),
-        "replays": len(cache.rows),
+        "cma_iterations": iters,
+        "replays": table.replays,
         "wall_s": round(time.perf_counter() - t0, 1),
         "command": "python agents/tune_rule.py " + " ".join(shlex.quote(x) for x in sys.argv[1:]),
     }
+    table.close()
     dest = Path(a.out) if a.out else tuned_rule_path(a.env, a.level)
     dest.write_text(json.dumps(out, indent=1) + "\n", "utf-8")
-    print(json.dumps(out, indent=1))
+    print(json.dumps({k: v for k, v in out.items() if k != "cwc_scan"}, indent=1))
     return 0
 
 
