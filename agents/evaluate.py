@@ -216,7 +216,7 @@ def fast_rows(
     them and the specs left for the per-episode path."""
     from agents.baselines import _is_v1
     from agents.outcomes import DEFAULT_CACHE_DIR, OutcomeTable, is_latched
-    from agents.rollouts import LaneRunner, run_model
+    from agents.rollouts import LaneRunner, batch_actor, run_model
 
     if args.engine == "episode" or not _is_v1(args.env) or args.record:
         return [], list(args.policies)
@@ -228,18 +228,23 @@ def fast_rows(
     table, runner = None, None
     for spec in args.policies:
         policy = None if spec == "random_gust" else _cached_policy(spec, args.env, args.level)
-        mode = dict(wrapper_kwargs_for(spec, wk) or {}).get("mode", "absolute")
         if policy is not None and is_latched(policy):
             if hasattr(policy, "configure"):
                 policy.configure(cfg)
             latched.append((spec, policy))
-        elif is_model_spec(spec) and mode in ("absolute", "residual"):
+        elif is_model_spec(spec):
             import torch
 
             torch.set_num_threads(1)
             runner = runner or LaneRunner(args.env, cfg, lanes=args.lanes, threads=args.threads)
             policy.check_env(runner.made[0])
-            out = run_model(policy, runner, seeds, wrapper_kwargs_for(spec, wk), args.predict)
+            try:
+                actor = batch_actor(policy, runner, wrapper_kwargs_for(spec, wk), args.predict)
+            except ValueError as e:  # a wrapper mode the lanes cannot drive: episode by episode
+                print(f"{spec}: per-episode path ({e})", file=sys.stderr)
+                rest.append(spec)
+                continue
+            out = run_model(policy, runner, seeds, None, actor=actor)
             length = runner.route_length_m
             for s in seeds:
                 e = out[s]

@@ -173,26 +173,27 @@ class LaneRunner:
 
 def batch_actor(policy: Any, runner: LaneRunner, wrapper_kwargs: dict[str, Any] | None, predict: str = "row"):
     """``(act, on_reset)`` for :meth:`LaneRunner.run` that drive ``policy`` (a
-    :class:`agents.common.ModelPolicy`) as ``make_env``'s wrapper chain would: the model
-    predicts on the normalised batch of observations; in ``residual`` mode each lane's
-    :class:`agents.common.TargetSpeedWrapper` turns its action into the env's.
+    :class:`agents.common.ModelPolicy`) as ``make_env``'s wrapper chain would: the raw action
+    goes to the env in ``absolute`` mode; in the other modes each lane has its own
+    :class:`agents.common.TargetSpeedWrapper` (around the lane's env, in the lane's state) that
+    turns the policy's action into the env's, as its ``step`` would.
 
-    Raises ValueError for a wrapper mode it does not know (use the per-episode path)."""
+    Raises ValueError for a mode the wrapper does not know (use the per-episode path)."""
     from agents.common import TargetSpeedWrapper
 
     if predict not in ("row", "batch"):
         raise ValueError(f"predict={predict!r} is not one of 'row', 'batch'")
     wk = dict(wrapper_kwargs or {})
     mode = wk.get("mode", "absolute")
-    if mode not in ("absolute", "residual"):
-        raise ValueError(f"batched rollouts know the absolute and residual modes, not {mode!r}")
-    wrappers = [TargetSpeedWrapper(m, **wk) for m in runner.made] if mode == "residual" else None
+    wrappers = [TargetSpeedWrapper(m, **wk) for m in runner.made] if mode != "absolute" else None
 
     def on_reset(i: int, job: Job, obs: np.ndarray) -> None:
         if wrappers is not None:  # TargetSpeedWrapper.reset, without the env's reset
             w = wrappers[i]
             w._obs = obs
-            if w.rule is not None and hasattr(w.rule, "begin_episode"):
+            if hasattr(w, "_begin"):
+                w._begin(job.seed)
+            elif w.rule is not None and hasattr(w.rule, "begin_episode"):
                 w.rule.begin_episode(job.seed, w)
 
     def act(ids: list[int], obs: np.ndarray, jobs: list[Job]) -> list[np.ndarray]:
@@ -233,9 +234,11 @@ def run_model(
     seeds: Sequence[int],
     wrapper_kwargs: dict[str, Any] | None,
     predict: str = "row",
+    actor: tuple[Any, Any] | None = None,
 ) -> dict[int, dict[str, Any]]:
-    """One episode per seed of ``policy`` on the runner's lanes; {seed: episode summary}."""
-    act, on_reset = batch_actor(policy, runner, wrapper_kwargs, predict)
+    """One episode per seed of ``policy`` on the runner's lanes; {seed: episode summary}.
+    ``actor``: a :func:`batch_actor` result made beforehand (default: made here)."""
+    act, on_reset = actor or batch_actor(policy, runner, wrapper_kwargs, predict)
     out: dict[int, dict[str, Any]] = {}
 
     def done(job: Job, summary: dict[str, Any]) -> None:
