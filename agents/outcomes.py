@@ -27,15 +27,19 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+if __package__ in (None, ""):  # run as a script: make `agents` importable from the repo root
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from agents.common import AGENTS_DIR, FixedSpeedPolicy, make_env
-from agents.rollouts import Job, LaneRunner
+import numpy as np  # noqa: E402
+
+from agents.common import AGENTS_DIR, FixedSpeedPolicy, make_env  # noqa: E402
+from agents.rollouts import Job, LaneRunner  # noqa: E402
 
 DEFAULT_CACHE_DIR = AGENTS_DIR / "data" / "outcomes"
 SAVE_EVERY_S = 60.0
@@ -341,3 +345,48 @@ class OutcomeTable:
 
 def _safe(row: dict[str, Any]) -> bool:
     return not bool(row["violation"]) and row["outcome"] in ("arrived", "held")
+
+
+def fixed_speed_floor(table: OutcomeTable, seeds: Sequence[int]) -> dict[str, Any]:
+    """A lower bound on every fixed grid speed's violation rate, from the oracle's search: on a
+    seed whose search reached the hold, every grid speed was replayed and none was safe, so
+    each ``fixed_<V>`` of the grid violates (or does not arrive) on it. Returns the count, the
+    rate and its Clopper-Pearson 95 % interval."""
+    from agents.stats import clopper_pearson
+
+    table.oracle_actions(seeds)
+    grid = [a for a, _ in table.oracle_grid()]
+    none_safe = [int(s) for s in seeds if all(not _safe(table.rows[(int(s), float(a[0]))]) for a in grid)]
+    lo, hi = clopper_pearson(len(none_safe), len(seeds))
+    return {
+        "seeds": len(seeds),
+        "no_grid_speed_safe": len(none_safe),
+        "rate": len(none_safe) / len(seeds),
+        "rate_ci95": [lo, hi],
+        "seed_list": none_safe,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python agents/outcomes.py --level 1 --episodes 2000``: the fixed-speed floor (JSON)."""
+    import argparse
+
+    from agents import evaluate as ev
+
+    p = argparse.ArgumentParser(description=fixed_speed_floor.__doc__.split(".")[0])
+    p.add_argument("--env", default="railwind/SpeedAdvisory-v1")
+    p.add_argument("--level", type=int, default=1)
+    p.add_argument("--episodes", type=int, default=2000)
+    p.add_argument("--base-seed", type=int, default=ev.BASE_SEED)
+    p.add_argument("--outcome-cache", default=str(DEFAULT_CACHE_DIR))
+    a = p.parse_args(argv)
+    cfg, _ = ev.eval_config(ev.build_parser().parse_args(["--env", a.env, "--level", str(a.level)]))
+    table = OutcomeTable(a.env, cfg, a.outcome_cache)
+    out = fixed_speed_floor(table, [a.base_seed + i for i in range(a.episodes)])
+    table.close()
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -27,7 +27,7 @@ pytest.importorskip("stable_baselines3")
 
 from agents import evaluate as ev  # noqa: E402
 from agents.baselines import build_rule  # noqa: E402
-from agents.outcomes import OutcomeTable  # noqa: E402
+from agents.outcomes import OutcomeTable, fixed_speed_floor  # noqa: E402
 from agents.rollouts import Job, LaneRunner, run_model  # noqa: E402
 
 ENV = "railwind/SpeedAdvisory-v1"
@@ -67,6 +67,11 @@ def test_table_rows_equal_direct_rollouts(tmp_path: Path) -> None:
             assert _same(g, w), (spec, g, w)
     assert any(r["violation"] for r in table.rows.values())  # the sample has both outcomes
     assert any(r["held"] for r in table.rows.values())
+    floor = fixed_speed_floor(table, SEEDS)  # no replay: the oracle's search is in the table
+    oracle = {
+        r["seed"]: r for r in table.policy_rows("oracle", build_rule("oracle", env_id=ENV, level=1), SEEDS)
+    }
+    assert floor["seed_list"] == [s for s in SEEDS if oracle[s]["held"] or oracle[s]["violation"]]
     table.close()
     again = OutcomeTable(ENV, cfg, tmp_path, lanes=4, threads=1)
     rows = again.policy_rows("oracle", build_rule("oracle", env_id=ENV, level=1), SEEDS)
