@@ -191,7 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     lagrange = None
     if penalty is not None:
         lagrange = make_lagrange_callback(penalty, **dict(hp.get("lagrangian") or {}))
-    callback = CallbackList([episodes] + ([lagrange] if lagrange is not None else []))
+    callback = CallbackList(
+        [episodes, _StopFileCallback(run_dir / "STOP")] + ([lagrange] if lagrange is not None else [])
+    )
     t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=n_timesteps, callback=callback, progress_bar=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -227,6 +229,27 @@ def main(argv: list[str] | None = None) -> int:
         print(f"validation on {args.validate} training seeds: {val['summary']}")
     print(f"saved {run_dir} ({model.num_timesteps} steps in {wall:.0f} s, {summary['steps_per_s']} steps/s)")
     return 0
+
+
+def _stop_file_callback_base():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    return BaseCallback
+
+
+class _StopFileCallback(_stop_file_callback_base()):
+    """Ends training at the start of the next rollout once ``path`` exists (the run then saves
+    its files as at the end): a run cut short on a shared machine keeps what it learned."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path, self.stop = path, False
+
+    def _on_rollout_start(self) -> None:
+        self.stop = self.path.exists()
+
+    def _on_step(self) -> bool:
+        return not self.stop
 
 
 def _tail_summary(lag_rows: list[dict] | None, episodes: list[dict[str, Any]]) -> dict[str, Any]:
