@@ -67,7 +67,7 @@ railwind/SpeedAdvisory-v1:
     residual_scale: 0.3
     hold_bias: 0.5
   n_envs: 16                       # one batched physics call for 16 trains
-  n_timesteps: 81920               # 40 rollouts: what fitted (docs/agents.md), not 3e5
+  n_timesteps: 61440               # 30 rollouts: what fitted (docs/agents.md), not 3e5
   policy: MlpPolicy
   normalize:
     norm_obs: true
