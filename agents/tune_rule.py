@@ -50,8 +50,9 @@ SOURCES_BY_LEVEL = {0: ("mean",), 1: ("mean", "gust", "forecast"), 2: ("mean", "
 OFF = -1.0  # a margin of -1: (1 + m) U = 0, the source never binds
 LAYOUT = "[empty, abs(abs(theta) - 90) < 15 deg; empty, else; loaded, < 15; loaded, else]; -1: off"
 OBJECTIVE = "max mean speed (route length / trip time, a hold with its delay) s.t. violations <= limit"
-#: The plain CWC margins scanned for the start (dense where the 1 % margin was found before).
-CWC_SCAN = (0.0, 0.2, 0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0)
+#: The plain CWC margins scanned for the start: around the 55-65 % that met 1 % on 500 and 200
+#: held-out seeds before (docs/v1-study, docs/agents.md); each margin costs replays on the windy seeds.
+CWC_SCAN = (0.5, 0.55, 0.6, 0.65, 0.7, 0.8)
 
 
 class Candidates:
