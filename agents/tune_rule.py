@@ -52,7 +52,8 @@ LAYOUT = "[empty, abs(abs(theta) - 90) < 15 deg; empty, else; loaded, < 15; load
 OBJECTIVE = "max mean speed (route length / trip time, a hold with its delay) s.t. violations <= limit"
 #: The plain CWC margins scanned for the start: around the 55-65 % that met 1 % on 500 and 200
 #: held-out seeds before (docs/v1-study, docs/agents.md); each margin costs replays on the windy seeds.
-CWC_SCAN = (0.5, 0.55, 0.6, 0.65, 0.7, 0.8)
+CWC_SCAN = (0.5, 0.55, 0.6, 0.65, 0.7, 0.8, 0.9, 1.0)
+CWC_SCAN_MORE = ((1.1, 1.2, 1.35, 1.5), (1.75, 2.0, 2.5, 3.0))
 
 
 class Candidates:
@@ -114,23 +115,27 @@ def score(cands: Candidates, xs: list[np.ndarray], limit: float) -> list[tuple[f
 
 
 def cwc_scan(cands: Candidates, limit: float) -> tuple[list[dict[str, float]], float]:
-    """The plain CWC rule (mean wind, one margin) over :data:`CWC_SCAN` on the training seeds,
-    and the fastest margin that meets ``limit``."""
+    """The plain CWC rule (mean wind, one margin) over :data:`CWC_SCAN` on the training seeds
+    (and on up by :data:`CWC_SCAN_MORE` while no margin meets ``limit``), and the fastest
+    margin that meets ``limit``."""
     n = len(cands.sources)
-    xs = []
-    for m in CWC_SCAN:
-        x = np.full((n, TunedRule.N_MARGINS), OFF)
-        x[cands.sources.index("mean")] = m
-        xs.append(x.ravel())
-    res = score(cands, xs, limit)
-    scan = [
-        {"margin": m, "violation_rate": v, "mean_speed_kmh": sp, "trip_time_s": tr}
-        for m, (_, v, sp, tr) in zip(CWC_SCAN, res, strict=True)
-    ]
-    feasible = [r for r in scan if r["violation_rate"] <= limit]
-    if not feasible:
-        raise SystemExit(f"no CWC margin in {CWC_SCAN[0]}..{CWC_SCAN[-1]} meets the limit {limit}")
-    return scan, max(feasible, key=lambda r: r["mean_speed_kmh"])["margin"]
+    scan: list[dict[str, float]] = []
+    for margins in (CWC_SCAN, *CWC_SCAN_MORE):
+        xs = []
+        for m in margins:
+            x = np.full((n, TunedRule.N_MARGINS), OFF)
+            x[cands.sources.index("mean")] = m
+            xs.append(x.ravel())
+        res = score(cands, xs, limit)
+        scan += [
+            {"margin": m, "violation_rate": v, "mean_speed_kmh": sp, "trip_time_s": tr}
+            for m, (_, v, sp, tr) in zip(margins, res, strict=True)
+        ]
+        feasible = [r for r in scan if r["violation_rate"] <= limit]
+        if feasible:
+            return scan, max(feasible, key=lambda r: r["mean_speed_kmh"])["margin"]
+        print(f"plain CWC: no margin up to {margins[-1]} meets {limit:.3%}; scanning on", flush=True)
+    raise SystemExit(f"no CWC margin up to {CWC_SCAN_MORE[-1][-1]} meets the limit {limit}")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
