@@ -1,14 +1,15 @@
 algo: ppo_lag
 env: railwind/SpeedAdvisory-v1
 level: 1
-seed: 0
-n_timesteps: 40000
+seed: 1
+n_timesteps: null
 n_envs: null
 hyperparams: null
-hp:
-- 'wrapper_kwargs={mode: absolute}'
+hp: []
 env_config: []
-run_dir: agents/runs/ppo_lag_abs_level1_0
+run_dir: agents/runs/ppo_lag_level1_1
 subproc: false
+vec: auto
+validate: 400
 threads: 1
 quiet: true

@@ -6,15 +6,18 @@ hyperparams:
   train_env_config:
     wind_climate: uniform
   wrapper_kwargs:
-    mode: absolute
-  n_envs: 4
-  n_timesteps: 40000
+    mode: residual_hold
+    residual_rule: cwc_m0.65
+    residual_scale: 0.3
+    hold_bias: 0.5
+  n_envs: 16
+  n_timesteps: 81920
   policy: MlpPolicy
   normalize:
     norm_obs: true
     norm_reward: true
     gamma: 0.99
-  n_steps: 256
+  n_steps: 128
   batch_size: 256
   n_epochs: 10
   gamma: 0.99
@@ -37,11 +40,11 @@ hyperparams:
   lagrangian:
     method: pid
     lambda_init: 5.0
-    kp: 20.0
-    ki: 5.0
+    kp: 100.0
+    ki: 50.0
     kd: 0.0
     lambda_max: 200.0
-    window: 200
+    window: 400
 env_config:
   wind_climate: uniform
   level: 1
