@@ -226,6 +226,100 @@ def simulate(
         Its summary holds, beside each maximum over the statistics window, the settled value
         (``settled_*``: the mean over the last :data:`SETTLE_S` of the window, worst wheel).
     """
+    return prepare_simulation(
+        speed_kmh,
+        options=options,
+        params=params,
+        wind_series=wind_series,
+        window_delay_s=window_delay_s,
+        record_every=record_every,
+        on_divergence=on_divergence,
+        check_dt=check_dt,
+        record_state=record_state,
+        preset_name=preset_name,
+        **run_options,
+    ).run()
+
+
+@dataclass
+class PreparedRun:
+    """A :func:`simulate` run set up but not yet integrated (:func:`prepare_simulation`).
+
+    ``run()`` is what :func:`simulate` does with it: ``finish(advance())``. The analyzer's
+    batched runner instead steps the simulators of many prepared runs in one
+    :class:`~railwind.physics.batched.BatchSimulator` call (same bits per lane) and hands each
+    its chunk to ``finish``.
+
+    Attributes
+    ----------
+    sim : Simulator
+        The vehicle on its track in its initial state, with its wind input.
+    n_steps : int
+        RK4 steps of the run.
+    speed_ms, kappa_1m, cant_rad : float
+        Speed [m/s], curvature [1/m] and cant [rad], held for the run.
+    record_every : int
+        Keep every n-th step.
+    record_state : bool
+        Keep the 62 states at every recorded step.
+    config : dict
+        The settings as run (part of the summary).
+    t_window_s : float
+        Start of the statistics window [s].
+    on_divergence : {"raise", "report"}
+    """
+
+    sim: Simulator
+    n_steps: int
+    speed_ms: float
+    kappa_1m: float
+    cant_rad: float
+    record_every: int
+    record_state: bool
+    config: dict
+    t_window_s: float
+    on_divergence: str
+
+    def advance(self) -> Chunk:
+        """Integrate the whole run with the scalar kernel (``Simulator.advance``)."""
+        return self.sim.advance(
+            self.n_steps,
+            self.speed_ms,
+            self.kappa_1m,
+            self.cant_rad,
+            record_every=self.record_every,
+            record_state=self.record_state,
+        )
+
+    def finish(self, chunk: Chunk) -> SimulationResult:
+        """The result of the run from the chunk of its one ``advance`` over ``n_steps``."""
+        return _make_result(self.sim, chunk, self.config, self.t_window_s, self.n_steps, self.on_divergence)
+
+    def run(self) -> SimulationResult:
+        return self.finish(self.advance())
+
+
+def prepare_simulation(
+    speed_kmh: float | None = None,
+    *,
+    options: RunOptions | None = None,
+    params: VehicleParams | None = None,
+    wind_series: Callable[[np.ndarray, float, float], np.ndarray] | None = None,
+    window_delay_s: float = 0.0,
+    record_every: int = 1,
+    on_divergence: str = "raise",
+    check_dt: bool = True,
+    record_state: bool = True,
+    preset_name: str | None = None,
+    **run_options: Any,
+) -> PreparedRun:
+    """:func:`simulate` up to the integration: validate, build the track, the initial state and
+    the wind, and return them as a :class:`PreparedRun` (same parameters as :func:`simulate`).
+
+    Returns
+    -------
+    PreparedRun
+    """
     if speed_kmh is not None:
         run_options["speed_kmh"] = speed_kmh
     if preset_name is not None:
@@ -255,18 +349,27 @@ def simulate(
     rng_irr, rng_wind = (np.random.default_rng(s) for s in seq.spawn(2))
     sim = _start(opts, params, sw, dt, duration, rng_irr, speed_ms, kappa, check_dt)
     sim.wind, turbulence = _wind_input(opts, duration, t_wind, t_window, rng_wind, wind_series)
-    chunk = sim.advance(
-        n_steps, speed_ms, kappa, opts.cant_rad, record_every=record_every, record_state=record_state
-    )
     # the settings as run: switch-set defaults resolved, the actual duration and step
     config = opts.to_dict()
     config.update(turbulence=turbulence, wind_mode=sw.wind_mode, wind_to=sw.wind_to, creep=sw.creep)
     config.update(contact=sw.contact, duration_s=n_steps * dt, dt_s=dt, preset=params.name)
     config.update(switches=sw.name, wind_series=wind_series is not None, window_delay_s=window_delay_s)
-    return _make_result(sim, chunk, config, t_window, n_steps, on_divergence)
+    return PreparedRun(
+        sim,
+        n_steps,
+        speed_ms,
+        kappa,
+        opts.cant_rad,
+        int(record_every),
+        record_state,
+        config,
+        t_window,
+        on_divergence,
+    )
 
 
 with_option_keywords(simulate)
+with_option_keywords(prepare_simulation)
 
 
 def _switches(opts: RunOptions) -> ModelSwitches:
@@ -454,4 +557,4 @@ def _make_result(
     )
 
 
-__all__ = ["SimulationResult", "simulate", "SimulationDiverged"]
+__all__ = ["PreparedRun", "SimulationResult", "prepare_simulation", "simulate", "SimulationDiverged"]

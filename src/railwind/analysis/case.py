@@ -225,14 +225,35 @@ def simulate_wind_series(
     -------
     railwind.simulation.SimulationResult
     """
-    from railwind.simulation import schedule, simulate
+    return prepare_wind_series(
+        speed_kmh,
+        wind_along,
+        duration=duration,
+        wind_angle_deg=wind_angle_deg,
+        window_delay_s=window_delay_s,
+        **kwargs,
+    ).run()
+
+
+def prepare_wind_series(
+    speed_kmh: float,
+    wind_along: Callable[[np.ndarray, float, float], np.ndarray],
+    *,
+    duration: Callable[[float, float], float],
+    wind_angle_deg: float = 90.0,
+    window_delay_s: float = 0.0,
+    **kwargs: Any,
+):
+    """:func:`simulate_wind_series` up to the integration (a
+    :class:`~railwind.simulation.PreparedRun`; same parameters)."""
+    from railwind.simulation import prepare_simulation, schedule
 
     kwargs.pop("turbulence", None)
     name = kwargs.get("preset", kwargs.get("preset_name", "appendix2"))
     ramp = kwargs.get("wind_ramp_s", default("wind_ramp_s"))
     t_ramp, t_window = schedule(speed_kmh, kwargs.get("params"), preset_name=name, wind_ramp_s=ramp)
     t_window += float(window_delay_s)
-    return simulate(
+    return prepare_simulation(
         speed_kmh,
         wind_angle_deg=wind_angle_deg,
         wind_series=wind_along,
@@ -256,7 +277,13 @@ def gust_timing(case: Case) -> tuple[float, float, float]:
 
 
 def run_gust(case: Case):
-    """Simulate ``case`` under the Chinese-hat gust on its mean wind speed.
+    """Simulate ``case`` under the Chinese-hat gust (:func:`prepare_gust`, then run)."""
+    return prepare_gust(case).run()
+
+
+def prepare_gust(case: Case):
+    """The run (:class:`~railwind.simulation.PreparedRun`) of ``case`` under the Chinese-hat
+    gust on its mean wind speed.
 
     The mean wind U ramps in with the cosine of ``wind_ramp_s``; the gust
     ``U + g I_u U exp(-|t - t_p| / T)`` (:func:`railwind.physics.wind.chinese_hat_gust`) peaks
@@ -275,7 +302,7 @@ def run_gust(case: Case):
     kw = case.simulate_kwargs()
     kw.pop("turbulence")
     kw.pop("duration_s")
-    return simulate_wind_series(
+    return prepare_wind_series(
         kw.pop("speed_kmh"),
         along,
         duration=lambda t_ramp, t_window: t_window + lead + 5.0 * T,
@@ -290,7 +317,13 @@ SLOW_RAMP_S = 5.0
 
 
 def run_slow_ramp(case: Case):
-    """Simulate ``case`` under a steady mean wind brought in slowly.
+    """Simulate ``case`` under a steady mean wind brought in slowly (:func:`prepare_slow_ramp`)."""
+    return prepare_slow_ramp(case).run()
+
+
+def prepare_slow_ramp(case: Case):
+    """The run (:class:`~railwind.simulation.PreparedRun`) of ``case`` under a steady mean
+    wind brought in slowly.
 
     The mean wind U ramps in over ``ramp_s`` (cosine, times the standard 1.5 s cosine that
     starts at the same time); the statistics window opens when the ramp ends and covers
@@ -307,7 +340,7 @@ def run_slow_ramp(case: Case):
     kw.pop("duration_s")
     v_ms = case.speed_kmh / 3.6
     delay = max(T - case.wind_ramp_s, 0.0)  # simulate's window opens wind_ramp_s after the ramp start
-    return simulate_wind_series(
+    return prepare_wind_series(
         kw.pop("speed_kmh"),
         lambda tw, t_ramp, t_window: U * cosine_ramp(tw, t_ramp, T),
         duration=lambda t_ramp, t_window: t_window + case.eval_length_m / v_ms,
@@ -323,13 +356,20 @@ def simulate_case(case: Case, *, keep_states: bool = True):
     ``keep_states=False`` lets :func:`railwind.simulate` skip recording the 62 states at every
     step (about 10 % of a run); the row needs only the loads.
     """
-    if case.wind_speed_ms > 0.0 and case.wind_profile == "gust":
-        return run_gust(case)
-    if case.wind_speed_ms > 0.0 and case.wind_profile == "slow_ramp":
-        return run_slow_ramp(case)
-    from railwind.simulation import simulate
+    return prepare_case(case, keep_states=keep_states).run()
 
-    return simulate(options=case.run_options(), on_divergence="report", record_state=keep_states)
+
+@strict_keywords
+def prepare_case(case: Case, *, keep_states: bool = True):
+    """:func:`simulate_case` up to the integration: the
+    :class:`~railwind.simulation.PreparedRun` of ``case`` (track, initial state, wind)."""
+    if case.wind_speed_ms > 0.0 and case.wind_profile == "gust":
+        return prepare_gust(case)
+    if case.wind_speed_ms > 0.0 and case.wind_profile == "slow_ramp":
+        return prepare_slow_ramp(case)
+    from railwind.simulation import prepare_simulation
+
+    return prepare_simulation(options=case.run_options(), on_divergence="report", record_state=keep_states)
 
 
 def _flatten(summary: dict[str, Any]) -> dict[str, Any]:
@@ -448,13 +488,40 @@ def run_case(
         ``row`` is a pure function of ``case``; ``meta`` (wall time, process, host, recording)
         is not, and stays out of the table.
     """
+    t0, c0 = time.perf_counter(), time.process_time()
+    return case_record(
+        case,
+        lambda: simulate_case(case, keep_states=rrd_path is not None),
+        started=(t0, c0),
+        rrd_path=rrd_path,
+        rrd_unsafe_only=rrd_unsafe_only,
+    )
+
+
+def case_record(
+    case: Case,
+    compute: Callable[[], Any],
+    *,
+    started: tuple[float, float],
+    rrd_path: str | os.PathLike | None = None,
+    rrd_unsafe_only: bool = False,
+    meta: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The record of ``case`` from ``compute()`` -> its SimulationResult (what :func:`run_case`
+    returns; the batched runner passes the ``finish`` of a lane).
+
+    ``started`` is (``time.perf_counter()``, ``time.process_time()``) at the start of the case's
+    work; ``meta`` adds entries to the record's meta. A model failure on valid inputs (the
+    equilibrium did not converge, or an overturn right at the window start) gives an unstored
+    ``error`` row; another :class:`~railwind.errors.ParameterError` (a real input error) is raised.
+    """
     from railwind.errors import ParameterError, SimulationDiverged
 
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = started
     # The code fingerprint lets the driver refuse rows from a worker running other code.
-    meta: dict[str, Any] = {"pid": os.getpid(), "host": socket.gethostname(), "code": code_fingerprint()}
+    meta = {"pid": os.getpid(), "host": socket.gethostname(), "code": code_fingerprint(), **(meta or {})}
     try:
-        result = simulate_case(case, keep_states=rrd_path is not None)
+        result = compute()
     except (SimulationDiverged, ParameterError) as exc:
         if isinstance(exc, ParameterError) and not is_model_failure(exc):
             raise  # a real input error (e.g. dt too large at this speed): stop the study

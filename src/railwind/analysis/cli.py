@@ -49,19 +49,34 @@ class Study:
     dask_local: int | None
     plots: bool
     progress: bool
+    batch_size: int | None = None
 
     def run(self, cls: type, overrides: dict[str, Any], run: Any, **run_kwargs: Any) -> tuple[Any, Any, str]:
         """Build the study's config (``--config`` file, then the flags), then run it on the
         engine the flags ask for; returns (config, result, engine description)."""
         cfg = _build(cls, self.config, overrides)
+        if self.batch_size is not None:
+            from railwind.analysis.batch import check_batch_size
+
+            run_kwargs["batch_size"] = check_batch_size(self.batch_size)  # before any output
         with _engine(self.workers, self.scheduler, self.dask_local) as eng:
             _write_command(self.out)
             res = run(cfg, self.out, engine=eng, progress=self.progress, plots=self.plots, **run_kwargs)
             return cfg, res, eng.describe()
 
 
-def study_options(out_default: str, out_help: str = "Output folder (resumable).") -> Any:
-    """Decorator: add the shared flags to a study command, which receives them as ``study``."""
+#: Help of ``--batch-size`` (sweep and risk).
+BATCH_HELP = (
+    "Cases of the same length per batched-kernel task (default 16; the same rows). "
+    "1: each case on its own through the scalar kernel (the per-case path)."
+)
+
+
+def study_options(
+    out_default: str, out_help: str = "Output folder (resumable).", *, batch: bool = False
+) -> Any:
+    """Decorator: add the shared flags to a study command, which receives them as ``study``
+    (``batch``: also ``--batch-size``)."""
     kw = inspect.Parameter.KEYWORD_ONLY
     flags = {
         "config": (None, Path | None, ("--config",), "TOML file with the study's fields (flags override)."),
@@ -72,6 +87,8 @@ def study_options(out_default: str, out_help: str = "Output folder (resumable)."
         "plots": (True, bool, ("--plots/--no-plots",), "Write the PNG figures."),
         "progress": (True, bool, ("--progress/--no-progress",), "Progress bar (plain lines without a TTY)."),
     }
+    if batch:
+        flags["batch_size"] = (None, int | None, ("--batch-size",), BATCH_HELP)
     params = [
         inspect.Parameter(name, kw, default=d, annotation=Annotated[t, typer.Option(*decl, help=h)])
         for name, (d, t, decl, h) in flags.items()
@@ -140,7 +157,7 @@ def _guard(fn):
 
 
 @add_run_options(passthrough_fields())
-@study_options("out/sweep", "Output folder (resumes what is already there).")
+@study_options("out/sweep", "Output folder (resumes what is already there).", batch=True)
 def sweep(
     study: Study,
     run_options: dict,
@@ -299,7 +316,7 @@ def cwc(
 
 
 @add_run_options(passthrough_fields())
-@study_options("out/risk")
+@study_options("out/risk", batch=True)
 def risk(
     study: Study,
     run_options: dict,

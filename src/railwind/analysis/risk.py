@@ -29,6 +29,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from railwind.analysis._config import SimOptions, option_tuple
+from railwind.analysis.batch import DEFAULT_BATCH_SIZE, check_batch_size
 from railwind.analysis.case import FAILED_OUTCOMES, Case
 from railwind.analysis.engine import Engine
 from railwind.analysis.runner import execute_with_progress, open_study
@@ -213,6 +214,7 @@ def run_risk(
     engine: Engine | None = None,
     progress: bool = True,
     plots: bool = True,
+    batch_size: int = DEFAULT_BATCH_SIZE,
 ) -> RiskResult:
     """Estimate exceedance probabilities by Monte Carlo (see the module docstring).
 
@@ -223,7 +225,7 @@ def run_risk(
     out : path
         Output folder: ``cases/``, ``risk_samples.parquet|csv``, ``risk.parquet|csv``
         (estimates), ``risk_convergence.csv``, ``figures/risk_convergence.png``.
-    workers, scheduler, dask_local, engine, progress, plots
+    workers, scheduler, dask_local, engine, progress, plots, batch_size
         As in :func:`railwind.analysis.run_sweep`.
 
     Returns
@@ -231,11 +233,12 @@ def run_risk(
     RiskResult
     """
     t0 = time.perf_counter()
+    check_batch_size(batch_size)
     pairs = config.cases()
     uniq = list({c.key(): c for _, c in pairs}.values())
     where = dict(engine=engine, workers=workers, scheduler=scheduler, dask_local=dask_local)
     with open_study(out, config, "risk.toml", "railwind risk configuration", **where) as (eng, store, out_p):
-        found, n_skip = execute_with_progress(uniq, store, eng, "risk", progress)
+        found, n_skip = execute_with_progress(uniq, store, eng, "risk", progress, batch_size=batch_size)
     records = {r["key"]: r for r in found}
     rows, columns = [], None
     for i, c in pairs:

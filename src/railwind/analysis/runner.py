@@ -13,6 +13,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from railwind.analysis.batch import check_batch_size, plan_batches
 from railwind.analysis.case import Case, code_fingerprint, run_case
 from railwind.analysis.engine import Engine, make_engine
 from railwind.analysis.progress import Progress
@@ -35,6 +36,17 @@ def _task(args: tuple[Case, str | None, bool, tuple[LimitSet, ...]]) -> dict[str
         raise ParameterError(f"case {case.label()}: {exc}") from None
 
 
+def _batch_task(
+    args: tuple[list[Case], list[str | None], bool, tuple[LimitSet, ...]],
+) -> list[dict[str, Any]]:
+    from railwind.analysis.batch import run_batch
+
+    cases, rrd_paths, unsafe_only, limit_sets = args
+    adopt_limit_sets(limit_sets)
+    # one thread: the engine's processes are the parallelism (setup and criteria included)
+    return run_batch(cases, threads=1, rrd_paths=rrd_paths, rrd_unsafe_only=unsafe_only)
+
+
 def execute(
     cases: list[Case],
     store: ResultStore,
@@ -43,6 +55,7 @@ def execute(
     progress: Progress | None = None,
     rrd_dir: str | os.PathLike | None = None,
     rrd_unsafe_only: bool = False,
+    batch_size: int | None = None,
 ) -> list[dict[str, Any]]:
     """Records of ``cases`` (in their order), computing only those not in ``store``.
 
@@ -62,6 +75,10 @@ def execute(
         Record each computed case to ``<rrd_dir>/<case label>.rrd``.
     rrd_unsafe_only : bool
         Record only unsafe cases.
+    batch_size : int, optional
+        Run cases of the same length together through the batched kernel, at most this many
+        per task (:mod:`railwind.analysis.batch`; the same records); None or 1: one case per
+        task.
 
     Raises
     ------
@@ -81,36 +98,29 @@ def execute(
     # short and the cores stay busy to the end. Ties keep the table order.
     order = sorted(todo, key=lambda k: -todo[k].estimated_steps)
     extra = external_limit_sets()
-    items = [
-        (
-            todo[k],
-            None if rrd_dir is None else str(Path(rrd_dir) / f"{todo[k].label()}.rrd"),
-            rrd_unsafe_only,
-            extra,
-        )
-        for k in order
-    ]
+
+    def rrd(k: str) -> str | None:
+        return None if rrd_dir is None else str(Path(rrd_dir) / f"{todo[k].label()}.rrd")
+
+    if batch_size is None or check_batch_size(batch_size) == 1:
+        fn, items = _task, [(todo[k], rrd(k), rrd_unsafe_only, extra) for k in order]
+    else:
+        batches = plan_batches([todo[k] for k in order], batch_size, workers=engine.workers)
+        # the costliest tasks first, as above (a batch's cost: its length times its lanes)
+        batches.sort(key=lambda b: -todo[order[b[0]]].estimated_steps * len(b))
+        fn = _batch_task
+        items = [
+            ([todo[order[i]] for i in b], [rrd(order[i]) for i in b], rrd_unsafe_only, extra) for b in batches
+        ]
     unstored: dict[str, dict[str, Any]] = {}
     if items:
         try:
-            for _, record in engine.map_unordered(_task, items):
-                if record["meta"].get("code") != code_fingerprint():
-                    raise CaseFailed(
-                        f"a worker ({record['meta'].get('host')}) runs different railwind code "
-                        f"(fingerprint {record['meta'].get('code')}, here {code_fingerprint()}): "
-                        "install the same version on every Dask worker"
-                    )
-                if record["key"] not in todo:  # e.g. a worker with other limit sets
-                    raise CaseFailed(
-                        f"a worker computed case key {record['key']}, not one of the keys asked "
-                        "for: its limit sets differ from this process's"
-                    )
-                if record.get("store", True):
-                    store.put(record)
-                else:
-                    unstored[record["key"]] = record
-                if progress is not None:
-                    progress.update()
+            for _, result in engine.map_unordered(fn, items):
+                # a batch's records are stored as the batch finishes: a kill loses only running batches
+                for record in result if fn is _batch_task else [result]:
+                    _keep(record, todo, store, unstored)
+                    if progress is not None:
+                        progress.update()
         except (ParameterError, CaseFailed, KeyboardInterrupt, MemoryError):
             raise
         except Exception as exc:
@@ -119,6 +129,25 @@ def execute(
                 f"kept in {store.root} and a re-run resumes"
             ) from exc
     return [unstored[k] if k in unstored else store.get(k) for k in keys]
+
+
+def _keep(record: dict[str, Any], todo: dict[str, Case], store: ResultStore, unstored: dict) -> None:
+    """Check a record from a worker and store it (or keep it aside if it must not be stored)."""
+    if record["meta"].get("code") != code_fingerprint():
+        raise CaseFailed(
+            f"a worker ({record['meta'].get('host')}) runs different railwind code "
+            f"(fingerprint {record['meta'].get('code')}, here {code_fingerprint()}): "
+            "install the same version on every Dask worker"
+        )
+    if record["key"] not in todo:  # e.g. a worker with other limit sets
+        raise CaseFailed(
+            f"a worker computed case key {record['key']}, not one of the keys asked "
+            "for: its limit sets differ from this process's"
+        )
+    if record.get("store", True):
+        store.put(record)
+    else:
+        unstored[record["key"]] = record
 
 
 @contextmanager

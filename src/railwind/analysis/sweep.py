@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from railwind.analysis.batch import DEFAULT_BATCH_SIZE, check_batch_size
 from railwind.analysis.engine import Engine, MissingExtraError
 from railwind.analysis.grid import SweepGrid
 from railwind.analysis.runner import execute_with_progress, open_study
@@ -84,6 +85,7 @@ def run_sweep(
     rrd_unsafe_only: bool = False,
     progress: bool = True,
     plots: bool = True,
+    batch_size: int = DEFAULT_BATCH_SIZE,
 ) -> SweepResult:
     """Run (or resume) a sweep and write its table, summary and figures.
 
@@ -109,18 +111,22 @@ def run_sweep(
         Show a progress bar (plain lines without a TTY).
     plots : bool
         Write the figures.
+    batch_size : int
+        Cases of the same length run together through the batched kernel, at most this many per
+        task (:mod:`railwind.analysis.batch`; the same rows); 1 runs each case on its own.
 
     Returns
     -------
     SweepResult
     """
     t0 = time.perf_counter()
+    check_batch_size(batch_size)
     if rrd_dir is not None:
         check_recording_available()
     cases = grid.cases()
     where = dict(engine=engine, workers=workers, scheduler=scheduler, dask_local=dask_local)
     with open_study(out, grid, "grid.toml", "railwind sweep grid (--config)", **where) as (eng, store, out):
-        rrd = dict(rrd_dir=rrd_dir, rrd_unsafe_only=rrd_unsafe_only)
+        rrd = dict(rrd_dir=rrd_dir, rrd_unsafe_only=rrd_unsafe_only, batch_size=batch_size)
         records, n_skip = execute_with_progress(cases, store, eng, "sweep", progress, **rrd)
         engine_name = eng.describe()
     columns = next((r["columns"] for r in records if r["row"]["outcome"] != "error"), None)

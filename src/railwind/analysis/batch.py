@@ -1,0 +1,242 @@
+"""Batched cases: many runs of the same length stepped together by the batched RK4 kernel.
+
+:func:`run_batch` prepares each case exactly as :func:`~railwind.analysis.run_case` does
+(:func:`~railwind.analysis.case.prepare_case`: the same irregularities, wind, initial state and
+time-step check), steps the simulators of the runs that share the step, the number of steps and
+the aerodynamic table in one :class:`~railwind.physics.batched.BatchSimulator` call, whose lanes
+give the same bits as the scalar kernel, and post-processes each lane with the same code
+(:meth:`~railwind.simulation.PreparedRun.finish`, :func:`~railwind.analysis.case.case_record`).
+Its records therefore equal those of ``run_case`` one by one, rows and keys included, and the
+store and a resume do not see which path computed a case.
+
+Batching pays only for runs of the same length (a lane runs every step of its call) and for
+batches that fill the kernel's blocks of :data:`~railwind.physics.batched.W` lanes (a short block
+is padded and costs as much as a full one): :func:`plan_batches` groups the cases by
+:func:`batch_key` (the fields that fix the step, the length and the aerodynamic table) and sends
+groups smaller than :data:`MIN_LANES` down the per-case path. The analyzer's engines run one
+batch per task (one thread each; the processes are the parallelism, so the per-case setup and
+post-processing run in parallel too), and the driver stores each batch's records as the batch
+finishes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from railwind.analysis.case import Case, case_record, prepare_case, run_case
+from railwind.errors import ParameterError
+
+#: Cases per batch (two blocks of the kernel's 8 lanes: the kernel's cost per lane is flat from
+#: one block up on one thread, and a batch's records, ~24 MB per 1000 m lane at 120 km/h, stay
+#: small).
+DEFAULT_BATCH_SIZE = 16
+
+#: Smaller groups run case by case: a block of 8 lanes costs about as much as 8 lanes whatever
+#: their number, and one batched lane costs 0.6-0.8 of a scalar run (measured, this machine).
+MIN_LANES = 5
+
+#: Case fields a lane may have of its own without changing the step, the number of steps or the
+#: aerodynamic table of the run (the mean wind speed only outside a gust, whose duration it sets).
+LANE_FIELDS = (
+    "wind_angle_deg",
+    "irregularities",
+    "creep",
+    "seed",
+    "wind_to",
+    "radius_m",
+    "cant_rad",
+    "turbulence",
+    "wind_mode",
+    "kick_mm",
+)
+
+
+def check_batch_size(batch_size: Any) -> int:
+    """``batch_size`` as an int >= 1, or :class:`~railwind.errors.ParameterError`."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ParameterError(
+            f"batch_size={batch_size!r} is not allowed; use an integer >= 1 "
+            "(cases per batched kernel call; 1 runs each case on its own)"
+        )
+    return batch_size
+
+
+def batch_key(case: Case) -> tuple:
+    """What the cases of one batch share: every field of ``case`` but :data:`LANE_FIELDS`.
+
+    Cases with equal keys have the same step, number of steps and aerodynamic table (the
+    converse need not hold; :func:`run_batch` regroups by the runs themselves).
+    """
+    d = case.to_dict()
+    lane = set(LANE_FIELDS) | ({"wind_speed_ms"} if case.wind_profile != "gust" else set())
+    return tuple((k, v) for k, v in sorted(d.items()) if k not in lane)
+
+
+def plan_batches(cases: Sequence[Case], batch_size: int, workers: int = 1) -> list[list[int]]:
+    """Split ``cases`` into batches of equal :func:`batch_key`, at most ``batch_size`` each;
+    returns the batches as lists of indices into ``cases``.
+
+    A group is cut into equal batches; one that would leave a worker idle is cut into
+    ``workers`` batches (whole blocks of lanes where possible). Groups of fewer than
+    :data:`MIN_LANES` cases become batches of one (the per-case path). The order of the cases
+    within a group is kept, and the groups come in the order of their first case.
+    """
+    from railwind.physics.batched import W
+
+    batch_size = check_batch_size(batch_size)
+    groups: dict[tuple, list[int]] = {}
+    for i, c in enumerate(cases):
+        groups.setdefault(batch_key(c), []).append(i)
+    out: list[list[int]] = []
+    for group in groups.values():
+        n = len(group)
+        if n < MIN_LANES or batch_size < MIN_LANES:
+            out += [[c] for c in group]
+            continue
+        n_batches = max(-(-n // batch_size), min(workers, n // MIN_LANES))
+        size = -(-n // n_batches)
+        if size > W and n_batches > 1:
+            size = min(batch_size, -(-size // W) * W)  # whole blocks of lanes
+        out += [group[i : i + size] for i in range(0, n, size)]
+    return out
+
+
+def run_batch(
+    cases: Sequence[Case],
+    *,
+    threads: int = 1,
+    rrd_paths: Sequence[str | None] | None = None,
+    rrd_unsafe_only: bool = False,
+) -> list[dict[str, Any]]:
+    """The records of ``cases`` (in their order), as :func:`~railwind.analysis.run_case` gives them.
+
+    Parameters
+    ----------
+    cases : sequence of Case
+        Any cases; those whose runs share the step, the number of steps and the aerodynamic
+        table are stepped together (groups of fewer than :data:`MIN_LANES` one by one).
+    threads : int
+        Threads of the batched kernel.
+    rrd_paths : sequence of (path or None), optional
+        Record case i to ``rrd_paths[i]`` (as ``run_case``'s ``rrd_path``).
+    rrd_unsafe_only : bool
+        Record only unsafe cases.
+
+    Raises
+    ------
+    ParameterError
+        A case's inputs were rejected (the message names the case).
+    """
+    if len(cases) == 1:  # the per-case path, as the engines' case tasks run it
+        with _naming(cases[0]):
+            rrd = None if rrd_paths is None else rrd_paths[0]
+            return [run_case(cases[0], rrd_path=rrd, rrd_unsafe_only=rrd_unsafe_only)]
+    rrd_paths = list(rrd_paths) if rrd_paths is not None else [None] * len(cases)
+    records: list[dict[str, Any] | None] = [None] * len(cases)
+    runs: dict[tuple, list[tuple[int, Any, float, float]]] = {}
+    for i, case in enumerate(cases):
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            run = prepare_case(case, keep_states=rrd_paths[i] is not None)
+        except Exception as exc:  # e.g. a model failure at setup: the same (error) record as run_case
+            with _naming(case):
+                records[i] = case_record(case, _raiser(exc), started=(t0, c0))
+            continue
+        key = (run.sim.dt_s, run.n_steps, run.record_every, run.record_state, run.sim._aero_tab.tobytes())
+        runs.setdefault(key, []).append((i, run, time.perf_counter() - t0, time.process_time() - c0))
+    for group in runs.values():
+        t0, c0 = time.perf_counter(), time.process_time()
+        chunks = _advance([run for _, run, _, _ in group], threads)
+        # each lane's share of the kernel call, plus its own setup, in its meta times
+        wall, cpu = (time.perf_counter() - t0) / len(group), (time.process_time() - c0) / len(group)
+        for (i, run, w_prep, c_prep), chunk in zip(group, chunks, strict=True):
+            started = (time.perf_counter() - w_prep - wall, time.process_time() - c_prep - cpu)
+            with _naming(cases[i]):
+                records[i] = case_record(
+                    cases[i],
+                    functools.partial(run.finish, chunk),
+                    started=started,
+                    rrd_path=rrd_paths[i],
+                    rrd_unsafe_only=rrd_unsafe_only,
+                    meta={"batch": len(group)},
+                )
+    return records  # type: ignore[return-value]
+
+
+def _advance(runs: list[Any], threads: int) -> list[Any]:
+    """The chunks of prepared runs of one step, length and table: one batched kernel call, or
+    one scalar call each for fewer than :data:`MIN_LANES`."""
+    from railwind.physics.batched import BatchSimulator
+
+    if len(runs) < MIN_LANES:
+        return [run.advance() for run in runs]
+    first = runs[0]
+    return BatchSimulator([run.sim for run in runs], threads=threads).advance(
+        first.n_steps,
+        [run.speed_ms for run in runs],
+        [run.kappa_1m for run in runs],
+        [run.cant_rad for run in runs],
+        record_every=first.record_every,
+        record_state=first.record_state,
+    )
+
+
+def _raiser(exc: BaseException) -> Callable[[], Any]:
+    def compute() -> Any:
+        raise exc
+
+    return compute
+
+
+@contextlib.contextmanager
+def _naming(case: Case) -> Iterator[None]:
+    """Re-raise a ParameterError naming the case (a worker's traceback is not shown)."""
+    try:
+        yield
+    except ParameterError as exc:
+        if str(exc).startswith("case "):
+            raise
+        raise ParameterError(f"case {case.label()}: {exc}") from None
+
+
+def run_cases_batched(
+    cases: Sequence[Case],
+    *,
+    threads: int | None = None,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    on_records: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """The records of ``cases`` in their order, computed in this process batch by batch.
+
+    Parameters
+    ----------
+    cases : sequence of Case
+        The cases (see :func:`plan_batches` for how they are grouped).
+    threads : int, optional
+        Threads of the batched kernel (default: every core).
+    batch_size : int
+        Cases per kernel call, >= 1 (1 = each case on its own).
+    on_records : callable, optional
+        Called with the records of each batch as it finishes (e.g. to store them).
+
+    Returns
+    -------
+    list of dict
+        As :func:`~railwind.analysis.run_case` returns them.
+    """
+    import os
+
+    threads = (os.cpu_count() or 1) if threads is None else threads
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ParameterError(f"threads={threads!r} is not allowed; use an integer >= 1")
+    out: dict[int, dict[str, Any]] = {}
+    for batch in plan_batches(cases, batch_size, workers=1):
+        records = run_batch([cases[i] for i in batch], threads=threads)
+        out.update(zip(batch, records, strict=True))
+        if on_records is not None:
+            on_records(records)
+    return [out[i] for i in range(len(cases))]
