@@ -80,9 +80,9 @@ def plan_batches(cases: Sequence[Case], batch_size: int, workers: int = 1) -> li
     """Split ``cases`` into batches of equal :func:`batch_key`, at most ``batch_size`` each;
     returns the batches as lists of indices into ``cases``.
 
-    A group is cut into equal batches; one that would leave a worker idle is cut into
-    ``workers`` batches (whole blocks of lanes where possible). Groups of fewer than
-    :data:`MIN_LANES` cases become batches of one (the per-case path). The order of the cases
+    A group is cut into batches of ``batch_size``, or, if it cannot give each of the ``workers``
+    a full batch, of whole blocks of lanes spread over the workers. What is left of a group below
+    :data:`MIN_LANES` cases becomes batches of one (the per-case path). The order of the cases
     within a group is kept, and the groups come in the order of their first case.
     """
     from railwind.physics.batched import W
@@ -93,15 +93,12 @@ def plan_batches(cases: Sequence[Case], batch_size: int, workers: int = 1) -> li
         groups.setdefault(batch_key(c), []).append(i)
     out: list[list[int]] = []
     for group in groups.values():
-        n = len(group)
-        if n < MIN_LANES or batch_size < MIN_LANES:
-            out += [[c] for c in group]
-            continue
-        n_batches = max(-(-n // batch_size), min(workers, n // MIN_LANES))
-        size = -(-n // n_batches)
-        if size > W and n_batches > 1:
-            size = min(batch_size, -(-size // W) * W)  # whole blocks of lanes
-        out += [group[i : i + size] for i in range(0, n, size)]
+        n, size = len(group), batch_size
+        if workers > 1 and n < workers * batch_size:
+            size = min(batch_size, max(W, -(-n // workers) // W * W))
+        for i in range(0, n, size):
+            part = group[i : i + size]
+            out += [part] if len(part) >= MIN_LANES else [[j] for j in part]
     return out
 
 

@@ -1,0 +1,129 @@
+"""Batched cases (railwind.analysis.batch) against the per-case path.
+
+The expected records come from :func:`railwind.analysis.run_case` itself: the batched kernel's
+lanes give the same bits as the scalar kernel, and the setup and post-processing are the same
+code, so every row (indices, maxima with their wheel and time, settled values, outcome, verdicts
+of every limit set) and every key must be equal, not close.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from railwind.analysis import Case, ResultStore, RiskConfig, make_engine, run_case, run_risk, run_sweep
+from railwind.analysis import batch as batch_mod
+from railwind.analysis.batch import plan_batches, run_batch, run_cases_batched
+from railwind.analysis.grid import SweepGrid
+from railwind.errors import ParameterError
+
+from .conftest import run_cli
+
+# Runs of one length (duration_s fixed) at mixed speeds, winds, angles, seeds, creep laws,
+# directions and irregularity classes; the strong winds overturn the wagon inside the batch.
+SHORT = dict(duration_s=3.0, eval_length_m=40.0)
+MIXED = [
+    Case(120, 90, 10.0, "low", "nonlinear", 1, **SHORT),
+    Case(100, 60, 17.2, "low", "linear", 2, wind_to=-1, **SHORT),
+    Case(140, 90, 38.0, "low", "nonlinear", 3, **SHORT),  # overturns at 2.5 s
+    Case(80, 120, 15.0, "high", "paper", 4, **SHORT),
+    Case(160, 90, 0.0, "none", "nonlinear", 5, **SHORT),  # calm: a two-sample wind record
+    Case(120, 75, 30.0, "low", "nonlinear", 7, **SHORT),  # overturns
+    # another length (its own group, below MIN_LANES: the scalar kernel) and a gust profile
+    Case(120, 90, 10.0, "low", "nonlinear", 8, eval_length_m=40.0),
+    Case(120, 90, 12.0, "none", "nonlinear", 9, wind_profile="gust", eval_length_m=40.0),
+]
+
+
+def test_batched_records_equal_per_case_records(compiled):
+    got = run_batch(MIXED, threads=2)
+    outcomes = set()
+    for case, rec in zip(MIXED, got, strict=True):
+        ref = run_case(case)
+        assert rec["key"] == ref["key"] == case.key()
+        assert rec["columns"] == ref["columns"]
+        assert rec["row"] == ref["row"]  # exact: every number, wheel, time and verdict
+        assert rec["case"] == ref["case"]
+        outcomes.add(rec["row"]["outcome"])
+    assert {"overturned", "completed"} <= outcomes
+    # the six runs of one length shared one kernel call; the others ran on their own
+    assert [r["meta"].get("batch") for r in got] == [6] * 6 + [1, 1]
+
+
+def test_run_cases_batched_keeps_order_and_reports_each_batch(compiled):
+    cases = [MIXED[0].replace(seed=s) for s in range(6)] + [MIXED[6]]
+    seen = []
+    got = run_cases_batched(cases, threads=1, batch_size=6, on_records=seen.append)
+    assert [r["key"] for r in got] == [c.key() for c in cases]
+    assert sorted(len(b) for b in seen) == [1, 6]  # 6 same-length cases: one batch of 6
+    with pytest.raises(ParameterError, match=r"threads=0 is not allowed"):
+        run_cases_batched(cases, threads=0)
+
+
+def test_plan_batches_groups_by_length_and_fills_blocks():
+    a = [Case(120, 90, 10.0, "low", "nonlinear", s, eval_length_m=40.0) for s in range(20)]
+    b = [Case(100, 90, 10.0, "low", "nonlinear", s, eval_length_m=40.0) for s in range(3)]
+    plan = plan_batches(a + b, 16, workers=2)
+    # 20 cases of one length on 2 workers: whole blocks of 8 lanes each; what is left (4) and
+    # the 3 of another length are fewer than MIN_LANES: one by one
+    assert [len(p) for p in plan] == [8, 8] + [1] * 7
+    assert [len(p) for p in plan_batches(a, 16, workers=1)] == [16, 1, 1, 1, 1]
+    assert [len(p) for p in plan_batches(a, 10, workers=1)] == [10, 10]
+    assert sorted(i for p in plan for i in p) == list(range(23))
+    assert plan_batches(a, 1) == [[i] for i in range(20)]
+    # a gust's duration depends on its wind speed; a standard profile's does not
+    g = [Case(120, 90, u, "none", "nonlinear", 0, wind_profile="gust") for u in (10.0, 12.0)]
+    assert batch_mod.batch_key(g[0]) != batch_mod.batch_key(g[1])
+    assert batch_mod.batch_key(a[0]) == batch_mod.batch_key(a[1].replace(wind_speed_ms=20.0))
+    for bad in (0, -3, 2.5, True, "8"):
+        with pytest.raises(ParameterError, match=rf"batch_size={bad!r} is not allowed; use an integer >= 1"):
+            plan_batches(a, bad)
+
+
+def test_interrupted_batched_risk_resumes_to_the_per_case_table(tmp_path, monkeypatch, compiled):
+    cfg = RiskConfig(speed_kmh=120.0, wind_speed_ms=12.0, eval_length_m=40.0, n_samples=6)
+    with make_engine(1) as eng:
+        ref = run_risk(cfg, tmp_path / "ref", engine=eng, progress=False, plots=False, batch_size=1)
+        real_put, calls = ResultStore.put, []
+
+        def put(self, record):  # die in the second batch, after 8 of the 12 records
+            if len(calls) == 8:
+                raise KeyboardInterrupt
+            calls.append(record["key"])
+            real_put(self, record)
+
+        monkeypatch.setattr(ResultStore, "put", put)
+        with pytest.raises(KeyboardInterrupt):
+            run_risk(cfg, tmp_path / "b", engine=eng, progress=False, plots=False, batch_size=6)
+        monkeypatch.setattr(ResultStore, "put", real_put)
+        assert len(ResultStore(tmp_path / "b").keys()) == 8  # the first batch and 2 of the second
+        res = run_risk(cfg, tmp_path / "b", engine=eng, progress=False, plots=False, batch_size=6)
+    assert res.n_computed == 4
+    assert res.samples.equals(ref.samples) and res.estimates.equals(ref.estimates)
+
+
+def test_sweep_batched_equals_per_case(tmp_path, compiled):
+    grid = SweepGrid(
+        speeds_kmh=(120.0,),
+        angles_deg=(0.0, 60.0, 90.0),
+        wind_speed_ms=(17.2,),
+        seeds=(0, 1),
+        irregularities=("low",),
+        creep=("nonlinear",),
+        eval_length_m=40.0,
+    )
+    with make_engine(1) as eng:
+        a = run_sweep(grid, tmp_path / "a", engine=eng, progress=False, plots=False)
+        b = run_sweep(grid, tmp_path / "b", engine=eng, progress=False, plots=False, batch_size=1)
+    assert a.table.equals(b.table) and a.n_computed == b.n_computed == 6  # calm: one case per seed
+    batches = {ResultStore(tmp_path / "a").get(k)["meta"].get("batch") for k in a.table["case_key"]}
+    assert batches == {6}  # the six cases of one length ran as one batch
+    with pytest.raises(ParameterError, match=r"batch_size=0 is not allowed"):
+        run_sweep(grid, tmp_path / "c", batch_size=0, progress=False)
+    assert not (tmp_path / "c").exists()  # refused before any output
+
+
+def test_cli_batch_size_bad_value(tmp_path):
+    p = run_cli("risk", "-n", "2", "--batch-size", "0", "--out", str(tmp_path / "r"), timeout=60)
+    assert p.returncode == 2
+    assert "batch_size=0 is not allowed; use an integer >= 1" in p.stderr
+    assert not (tmp_path / "r").exists()
