@@ -74,6 +74,8 @@ class SimulationResult:
     params: VehicleParams = field(repr=False)
     switches: ModelSwitches = field(repr=False)
     irregularities: IrregularityProfile | None = field(default=None, repr=False)
+    # the summary's statistics-window record (load_record shares its derived quantities)
+    _window: criteria.LoadRecord | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def outcome(self) -> str:
@@ -108,6 +110,10 @@ class SimulationResult:
         """The wheel loads cut to the statistics window, validated once, for
         :func:`railwind.criteria.evaluate_limits` (one record serves every limit set)."""
         s = self.summary
+        w, speed_ms = self._window, float(s["speed_kmh"]) / 3.6
+        if w is not None and w.dt_s == float(s["dt_s"]) and list(w.window_s) == list(s["window_s"]):
+            # the same samples as below (the window starts at its first sample), validated once
+            return w.with_inputs(speed_ms=np.full(w.t_s.size, speed_ms), flange_N=None)
         return criteria.LoadRecord.from_arrays(
             self.t_s,
             self.P_N,
@@ -115,7 +121,7 @@ class SimulationResult:
             self.static_wheel_load_N,
             window_start_s=float(s["window_s"][0]),
             dt_s=float(s["dt_s"]),
-            speed_ms=float(s["speed_kmh"]) / 3.6,
+            speed_ms=speed_ms,
         )
 
     def to_dataframe(self):
@@ -483,13 +489,14 @@ def settled_values(
     t0 = max(float(window_s[0]), t_end - SETTLE_S)
     sel = (t_s >= t0) & (t_s <= t_end)
     out: dict[str, Any] = {"settle_window_s": [t0, t_end]}
+    # the indices are element-wise: those of the selected samples only (the same values)
+    P, Q = np.asarray(P_N)[sel], np.asarray(Q_N)[sel]
     series = (
-        ("derailment_quotient", criteria.derailment_quotient(P_N, Q_N, P_s_N), dofs.WHEEL_NAMES),
-        ("offload_factor", criteria.offload_factor(P_N, P_s_N), dofs.WHEEL_NAMES),
-        ("overturn_factor", np.abs(criteria.overturn_factor(P_N, level="wheelset")), dofs.WHEELSETS),
+        ("derailment_quotient", criteria.derailment_quotient(P, Q, P_s_N), dofs.WHEEL_NAMES),
+        ("offload_factor", criteria.offload_factor(P, P_s_N), dofs.WHEEL_NAMES),
+        ("overturn_factor", np.abs(criteria.overturn_factor(P, level="wheelset")), dofs.WHEELSETS),
     )
     for name, y, names in series:
-        y = y[sel]
         ok = np.isfinite(y).any(axis=0)  # a wheel lifted throughout has no mean
         value, wheel = None, None
         if ok.any():
@@ -521,9 +528,12 @@ def _make_result(
         summary = {f"{kind}_{k}": None for k in names for kind in ("max", "settled")}
         summary.update(safe=False, window_s=[t_start, float(t[-1]) if t.size else 0.0])
     else:
-        summary = criteria.summarize(
+        # criteria.summarize on a record kept for load_record(): its Q/P and headline maxima are
+        # then computed once for the summary and every limit set
+        window = criteria.LoadRecord.from_arrays(
             t, P, Q, Ps, window_start_s=t_start, dt_s=dt_rec, flange_N=chunk.wheel[:, W_FLANGE, :]
         )
+        summary = criteria.summarize_record(window)
         summary.update(settled_values(t, P, Q, Ps, summary["window_s"]))
     lifted = bool(np.isfinite(sim.events[EV_FIRST_LIFT_T]))
     if outcome == "completed" and lifted:
@@ -541,7 +551,7 @@ def _make_result(
         else 0
     )
     summary.update({k: v for k, v in config.items() if k not in summary})
-    return SimulationResult(
+    result = SimulationResult(
         t_s=t,
         x=chunk.x,
         P_N=P,
@@ -555,6 +565,9 @@ def _make_result(
         switches=sim.switches,
         irregularities=sim.irregularities,
     )
+    if outcome != "diverged":
+        result._window = window
+    return result
 
 
 __all__ = ["PreparedRun", "SimulationResult", "prepare_simulation", "simulate", "SimulationDiverged"]

@@ -85,7 +85,7 @@ from railwind.criteria.limits import (
 )
 from railwind.criteria.paper import PAPER
 from railwind.criteria.record import LoadRecord
-from railwind.criteria.summary import summarize
+from railwind.criteria.summary import summarize, summarize_record
 from railwind.criteria.windows import (
     EN14363_WINDOW_M,
     JNR_WINDOW_S,
@@ -126,6 +126,7 @@ __all__ = [
     "jnr_allowed_quotient",
     "prudhomme_limit_N",
     "summarize",
+    "summarize_record",
     "aggregate",
     "evaluate_limits",
     "external_limit_sets",

@@ -25,12 +25,11 @@ import numpy as np
 
 from railwind.criteria.indices import (
     _static_load,
-    derailment_quotient,
     offload_factor,
     wheelset_lateral_force,
 )
 from railwind.criteria.limits import Criterion, LimitSet, register_limit_set
-from railwind.criteria.record import LoadRecord, max_of
+from railwind.criteria.record import LoadRecord, max_of, record_quotient
 from railwind.criteria.windows import EN14363_WINDOW_M, sliding_mean_distance
 from railwind.errors import ParameterError, check_range
 from railwind.physics import dofs
@@ -88,7 +87,7 @@ def evaluate(rec: LoadRecord) -> dict[str, dict[str, Any]]:
             f"the statistics window {list(rec.window_s)} s covers "
             f"{rec.speed_ms.sum() * rec.dt_s:.3g} m of track, less than the {L:g} m sliding mean"
         )
-    qp = derailment_quotient(rec.P_N, rec.Q_N, rec.P_s_N)
+    qp = record_quotient(rec)
     yq_2m = sliding_mean_distance(qp, rec.speed_ms, rec.dt_s, L)
     yq = max_of(yq_2m, rec.t_s, dofs.WHEEL_NAMES, "the 2 m mean of Y/Q")
     sum_y = sliding_mean_distance(wheelset_lateral_force(rec.Q_N), rec.speed_ms, rec.dt_s, L)

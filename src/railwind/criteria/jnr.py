@@ -20,9 +20,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from railwind.criteria.indices import derailment_quotient
 from railwind.criteria.limits import LIMIT, Criterion, LimitSet, register_limit_set
-from railwind.criteria.record import LoadRecord, Maximum, max_of
+from railwind.criteria.record import LoadRecord, Maximum, max_of, record_quotient
 from railwind.criteria.windows import JNR_WINDOW_S, exceedance_intervals
 from railwind.errors import ParameterError
 from railwind.physics import dofs
@@ -60,7 +59,7 @@ def jnr_allowed_quotient(duration_s: ArrayLike) -> NDArray[np.float64]:
 
 def evaluate(rec: LoadRecord) -> dict[str, dict[str, Any]]:
     """Japanese Q/P criterion with the duration allowance 0.04/t for peaks shorter than 0.05 s."""
-    qp = derailment_quotient(rec.P_N, rec.Q_N, rec.P_s_N)
+    qp = record_quotient(rec)
     n = rec.t_s.size
     runs = exceedance_intervals(qp, LIMIT)
     if not runs:

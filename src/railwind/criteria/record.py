@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from railwind.criteria.indices import _static_load, _wheel_array
+from railwind.criteria.indices import _static_load, _wheel_array, derailment_quotient
 from railwind.criteria.windows import speed_array
 from railwind.errors import ParameterError, check_range
 from railwind.physics import dofs
 
-__all__ = ["LoadRecord", "Maximum", "max_of"]
+__all__ = ["LoadRecord", "Maximum", "max_of", "record_quotient"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,28 @@ class LoadRecord:
     window_s: tuple[float, float]
     speed_ms: NDArray[np.float64] | None = None
     flange_N: NDArray[np.float64] | None = None
+    # Quantities derived from t_s, P_N, Q_N, P_s_N and dt_s (see :meth:`cached`); not a field
+    # of the record's value, and shared by the records of :meth:`with_inputs`.
+    _memo: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def cached(self, name: str, compute: Callable[[], Any]) -> Any:
+        """``compute()``, computed once per record: the summary and several limit sets need the
+        same Q/P series and headline maxima. Arrays are returned read-only (shared)."""
+        if name not in self._memo:
+            value = compute()
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+            self._memo[name] = value
+        return self._memo[name]
+
+    def with_inputs(
+        self, *, speed_ms: NDArray[np.float64] | None, flange_N: NDArray[np.float64] | None
+    ) -> LoadRecord:
+        """The same window with other speed and flange records, sharing the derived quantities
+        of :meth:`cached` (which depend on neither)."""
+        rec = replace(self, speed_ms=speed_ms, flange_N=flange_N)
+        object.__setattr__(rec, "_memo", self._memo)
+        return rec
 
     @classmethod
     def from_arrays(
@@ -191,3 +215,9 @@ def max_of(values: NDArray[np.float64], t: NDArray[np.float64], names: tuple[str
     v = values if values.ndim == 2 else values[:, None]
     i, j = _argmax(v, what)
     return Maximum(float(v[i, j]), float(t[i]), str(names[j]), (i, j))
+
+
+def record_quotient(rec: LoadRecord) -> NDArray[np.float64]:
+    """The instantaneous Q/P of a record (:func:`~railwind.criteria.derailment_quotient`),
+    computed once per record (read-only)."""
+    return rec.cached("derailment_quotient", lambda: derailment_quotient(rec.P_N, rec.Q_N, rec.P_s_N))

@@ -7,19 +7,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from railwind.criteria.indices import MIN_LOAD_FRACTION, derailment_quotient, offload_factor, overturn_factor
+from railwind.criteria.indices import MIN_LOAD_FRACTION, offload_factor, overturn_factor
 from railwind.criteria.limits import LIMIT
-from railwind.criteria.record import LoadRecord, Maximum, max_of
+from railwind.criteria.record import LoadRecord, Maximum, max_of, record_quotient
 from railwind.criteria.windows import JNR_WINDOW_S, derailment_quotient_moving_average, window_samples
 from railwind.errors import ParameterError, check_range
 from railwind.physics import dofs
 
-__all__ = ["headline", "summarize"]
+__all__ = ["headline", "summarize", "summarize_record"]
 
 
 def headline(rec: LoadRecord) -> dict[str, Any]:
-    """The §14.11 maxima of a record, with their location and time."""
-    qp = derailment_quotient(rec.P_N, rec.Q_N, rec.P_s_N)
+    """The §14.11 maxima of a record, with their location and time (computed once per record,
+    :meth:`~railwind.criteria.LoadRecord.cached`; a new dict each call)."""
+    return dict(rec.cached("headline", lambda: _headline(rec)))
+
+
+def _headline(rec: LoadRecord) -> dict[str, Any]:
+    qp = record_quotient(rec)
     if rec.t_s.size < window_samples(JNR_WINDOW_S, rec.dt_s):
         raise ParameterError(
             f"the statistics window {list(rec.window_s)} s has {rec.t_s.size} samples, fewer "
@@ -138,6 +143,12 @@ def summarize(
         window_end_s=window_end_s,
         flange_N=flange_N,
     )
+    return summarize_record(rec, limit=lim)
+
+
+def summarize_record(rec: LoadRecord, *, limit: float = LIMIT) -> dict[str, Any]:
+    """:func:`summarize` of a record already cut to its window (the same dict)."""
+    lim = check_range("limit", limit, 0.0, None)
     out = headline(rec)
     n = rec.t_s.size
     lifted = (rec.P_N < MIN_LOAD_FRACTION * rec.P_s_N).any(axis=1)
