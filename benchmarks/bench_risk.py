@@ -74,8 +74,9 @@ def main() -> None:
         paths["baseline"] = (args.baseline_src, [])
     root = Path(args.keep or tempfile.mkdtemp(prefix="bench_risk_"))
     load0 = os.getloadavg()
-    for name, (src, extra) in paths.items():  # warm the numba caches of each tree (not timed)
-        run_risk(src, 2, root / f"warm-{name}", [*extra, "--eval-length-m", "40", "--no-plots"])
+    # warm the numba caches of each tree, the batched kernel too (6 cases of one length; not timed)
+    for name, (src, extra) in paths.items():
+        run_risk(src, 3, root / f"warm-{name}", [*extra, "--eval-length-m", "40", "--no-plots"])
     times: dict[str, list[float]] = {k: [] for k in paths}
     identical = True
     for rep in range(args.repeats):
