@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -34,13 +35,26 @@ from pathlib import Path
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 
-def run_risk(src: str, n: int, out: Path, extra: list[str]) -> float:
-    """Wall time [s] of one ``railwind risk`` process with ``src`` first on the path."""
+def run_risk(src: str, n: int, out: Path, extra: list[str]) -> tuple[float, float]:
+    """(wall time [s], CPU time [s]) of one ``railwind risk`` process with ``src`` first on the
+    path. The CPU time is the command's own process (imports, tables, figure) plus the CPU time
+    its workers spent on the cases (``meta.cpu_s`` of the stored records): less sensitive than
+    the wall time to the other sessions' load on a shared machine."""
     env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
     cmd = [sys.executable, "-m", "railwind", "risk", "-n", str(n), "--out", str(out), "--no-progress", *extra]
-    t0 = time.perf_counter()
+    r0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
     subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    wall, r1 = time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN)
+    own = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)  # the forkserver's workers are not ours
+    return wall, own + cases_cpu(out)
+
+
+def cases_cpu(out: Path) -> float:
+    """Summed CPU time [s] of the stored cases of a study folder (their ``meta.cpu_s``)."""
+    total = 0.0
+    for f in (out / "cases").glob("*.json"):
+        total += json.loads(f.read_text())["meta"].get("cpu_s", 0.0)
+    return total
 
 
 def tables(out: Path):
@@ -78,31 +92,42 @@ def main() -> None:
     for name, (src, extra) in paths.items():
         run_risk(src, 3, root / f"warm-{name}", [*extra, "--eval-length-m", "40", "--no-plots"])
     times: dict[str, list[float]] = {k: [] for k in paths}
+    cpu: dict[str, list[float]] = {k: [] for k in paths}
     identical = True
     for rep in range(args.repeats):
         for name, (src, extra) in paths.items():
             out = root / f"n{args.n}-{name}-{rep}"
-            times[name].append(run_risk(src, args.n, out, extra))
-            print(f"  n={args.n} {name:9s} repeat {rep}: {times[name][-1]:7.1f} s", flush=True)
+            wall, c = run_risk(src, args.n, out, extra)
+            times[name].append(wall)
+            cpu[name].append(c)
+            print(f"  n={args.n} {name:9s} repeat {rep}: {wall:7.1f} s wall, {c:7.1f} s CPU", flush=True)
             identical &= same_tables(root / f"n{args.n}-batched-{rep}", out)
     once: dict[str, float] = {}
+    once_cpu: dict[str, float] = {}
     if args.once_n:
         for name, (src, extra) in paths.items():
             out = root / f"n{args.once_n}-{name}"
-            once[name] = run_risk(src, args.once_n, out, extra)
-            print(f"  n={args.once_n} {name:9s} once: {once[name]:7.1f} s", flush=True)
+            once[name], once_cpu[name] = run_risk(src, args.once_n, out, extra)
+            print(f"  n={args.once_n} {name:9s} once: {once[name]:7.1f} s wall, {once_cpu[name]:7.1f} s CPU")
             identical &= same_tables(root / f"n{args.once_n}-batched", out)
     load1 = os.getloadavg()
     med = {k: statistics.median(v) for k, v in times.items()}
+    med_cpu = {k: statistics.median(v) for k, v in cpu.items()}
     print(
         f"railwind risk -n {args.n}: medians of {args.repeats} interleaved runs "
         f"(load average {load0[0]:.1f} -> {load1[0]:.1f})"
     )
     for name in paths:
-        ratio = med[name] / med["batched"]
-        print(f"  {name:9s} {med[name]:7.1f} s   ({ratio:.2f}x the batched time)   runs {times[name]}")
+        r, rc = med[name] / med["batched"], med_cpu[name] / med_cpu["batched"]
+        print(
+            f"  {name:9s} {med[name]:7.1f} s wall ({r:.2f}x the batched), "
+            f"{med_cpu[name]:7.1f} s CPU ({rc:.2f}x)   walls {[round(t, 1) for t in times[name]]}"
+        )
     for name, t in once.items():
-        print(f"  n={args.once_n} {name:9s} {t:7.1f} s   ({t / once['batched']:.2f}x the batched time)")
+        r, rc = t / once["batched"], once_cpu[name] / once_cpu["batched"]
+        print(
+            f"  n={args.once_n} {name:9s} {t:7.1f} s wall ({r:.2f}x), {once_cpu[name]:7.1f} s CPU ({rc:.2f}x)"
+        )
     print(f"  estimates and sample rows identical across the paths: {identical}")
     if args.json:
         result = {
@@ -113,8 +138,15 @@ def main() -> None:
             "runs_s": times,
             "speedup_vs_per_case": med["per-case"] / med["batched"],
             "speedup_vs_baseline": med["baseline"] / med["batched"] if "baseline" in med else None,
+            "median_cpu_s": med_cpu,
+            "cpu_s": cpu,
+            "cpu_speedup_vs_per_case": med_cpu["per-case"] / med_cpu["batched"],
+            "cpu_speedup_vs_baseline": med_cpu["baseline"] / med_cpu["batched"]
+            if "baseline" in med
+            else None,
             "once_n": args.once_n,
             "once_s": once,
+            "once_cpu_s": once_cpu,
             "once_speedup_vs_baseline": once["baseline"] / once["batched"] if "baseline" in once else None,
             "once_speedup_vs_per_case": once["per-case"] / once["batched"] if once else None,
             "estimates_identical": identical,
