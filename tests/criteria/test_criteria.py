@@ -237,6 +237,23 @@ def test_sliding_mean_distance_variable_speed():
     assert out[449] == pytest.approx(1.0)  # 50 samples at 40 m/s = 2 m
 
 
+def test_all_valid_fast_paths_equal_the_nan_aware_sums_bit_for_bit():
+    """Without NaN the windows skip the valid-sample counts (they are the window length, or the
+    covered distance); the reference is the NaN-aware computation itself, forced by one NaN in
+    an extra column (columns are independent): the other columns must agree exactly."""
+    rng = np.random.default_rng(3)
+    x = 0.3 + 0.05 * rng.normal(size=(4000, 8))
+    v = 30.0 + rng.uniform(-5.0, 5.0, size=4000)  # variable speed: uneven windows along the track
+    with_nan = np.c_[x, x[:, :1]]
+    with_nan[1000, 8] = np.nan
+    for fast, ref in (
+        (cr.moving_average(x, 50), cr.moving_average(with_nan, 50)),
+        (cr.sliding_mean_distance(x, v, 5e-4, 2.0), cr.sliding_mean_distance(with_nan, v, 5e-4, 2.0)),
+    ):
+        assert np.isfinite(fast[-1]).all()
+        np.testing.assert_array_equal(fast, ref[:, :8])
+
+
 # --- limit sets ----------------------------------------------------------------------------
 
 

@@ -42,8 +42,13 @@ MIN_VALID_FRACTION: float = 0.5
 _MODES: tuple[str, ...] = ("trailing", "centred")
 
 
-def _column_offset(a: NDArray[np.float64], valid: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """First valid value of each column (0 for all-invalid columns), shape (1, ...)."""
+def _column_offset(
+    a: NDArray[np.float64], valid: NDArray[np.bool_], all_valid: bool = False
+) -> NDArray[np.float64]:
+    """First valid value of each column (0 for all-invalid columns), shape (1, ...);
+    ``all_valid``: every sample is valid (then the first row)."""
+    if all_valid:
+        return a[:1].copy()
     first = np.argmax(valid, axis=0)
     off = np.take_along_axis(a, first[None, ...], axis=0)
     return np.where(valid.any(axis=0)[None, ...], off, 0.0)
@@ -93,17 +98,23 @@ def moving_average(
     if w > n:
         return out
     valid = np.isfinite(a)
+    all_valid = bool(valid.all())
     # Running sums of the deviation from a per-column offset: a constant signal then averages
     # to exactly itself and the round-off of long records does not grow with the mean level.
-    offset = _column_offset(a, valid)
+    offset = _column_offset(a, valid, all_valid)
     zero = np.zeros((1, *a.shape[1:]))
-    cs = np.concatenate([zero, np.cumsum(np.where(valid, a - offset, 0.0), axis=0)])
-    cn = np.concatenate([zero, np.cumsum(valid, axis=0)])
+    cs = np.concatenate(
+        [zero, np.cumsum(a - offset if all_valid else np.where(valid, a - offset, 0.0), axis=0)]
+    )
     s = cs[w:] - cs[:-w]  # sum of samples j ... j + w - 1, j = 0 ... n - w
-    c = cn[w:] - cn[:-w]
     need = samples_needed(w, frac)
-    mean = np.full(s.shape, np.nan)
-    np.divide(s, c, out=mean, where=c >= need)
+    if all_valid:  # every window counts w valid samples (need <= w): the same quotients
+        mean = s / float(w)
+    else:
+        cn = np.concatenate([zero, np.cumsum(valid, axis=0)])
+        c = cn[w:] - cn[:-w]
+        mean = np.full(s.shape, np.nan)
+        np.divide(s, c, out=mean, where=c >= need)
     mean += offset
     first = w - 1 if mode == "trailing" else w // 2
     out[first : first + n - w + 1] = mean
@@ -218,21 +229,28 @@ def sliding_mean_distance(
     dt = check_range("dt_s", dt_s, 0.0, None, unit="s")
     L = check_range("length_m", length_m, 0.0, None, unit="m")
     frac = check_range("min_valid_fraction", min_valid_fraction, 0.0, 1.0)
-    ds = (v * dt).reshape(n, *([1] * (a.ndim - 1)))  # metres per sample
+    shape = (n, *([1] * (a.ndim - 1)))
+    ds = (v * dt).reshape(shape)  # metres per sample
     W = np.concatenate([[0.0], np.cumsum(v * dt)])
     valid = np.isfinite(a)
-    offset = _column_offset(a, valid)  # as in moving_average: exact for constant signals
+    all_valid = bool(valid.all())
+    offset = _column_offset(a, valid, all_valid)  # as in moving_average: exact for constant signals
     zero = np.zeros((1, *a.shape[1:]))
-    cx = np.concatenate([zero, np.cumsum(np.where(valid, a - offset, 0.0) * ds, axis=0)])
-    cv = np.concatenate([zero, np.cumsum(valid * ds, axis=0)])
-    ends = np.arange(1, n + 1)
+    dev = a - offset if all_valid else np.where(valid, a - offset, 0.0)
+    cx = np.concatenate([zero, np.cumsum(dev * ds, axis=0)])
     tol = 1e-9 * L
-    starts = np.searchsorted(W, W[ends] - L - tol, side="left")
-    full = W[ends] >= L - tol
-    covered = (W[ends] - W[starts]).reshape(n, *([1] * (a.ndim - 1)))
-    s = cx[ends] - cx[starts]
-    c = cv[ends] - cv[starts]
-    ok = full.reshape(covered.shape) & (c > 0.0) & (c >= frac * covered * (1.0 - 1e-12))
+    starts = np.searchsorted(W, W[1:] - L - tol, side="left")  # window of the samples 1 ... n
+    full = W[1:] >= L - tol
+    covered = (W[1:] - W[starts]).reshape(shape)
+    s = cx[1:] - cx[starts]
+    if all_valid:
+        # the valid distance of every column is then the cumulated distance W itself (the
+        # same sequential sums of the same terms), so c is the covered distance, bit for bit
+        c = covered
+    else:
+        cv = np.concatenate([zero, np.cumsum(valid * ds, axis=0)])
+        c = cv[1:] - cv[starts]
+    ok = full.reshape(shape) & (c > 0.0) & (c >= frac * covered * (1.0 - 1e-12))
     out = np.full(a.shape, np.nan)
     np.divide(s, c, out=out, where=ok)
     return out + offset
