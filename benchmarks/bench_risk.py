@@ -75,6 +75,9 @@ def main() -> None:
     ap.add_argument("-n", type=int, default=100, help="samples N of the repeated runs")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--once-n", type=int, default=None, help="also run each path once at this N")
+    ap.add_argument(
+        "--once-paths", default=None, help="paths of the --once-n runs (default all), e.g. batched,baseline"
+    )
     ap.add_argument("--baseline-src", default=None, help="src folder of the code to compare with")
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--keep", default=None, help="keep the output folders here")
@@ -105,7 +108,8 @@ def main() -> None:
     once: dict[str, float] = {}
     once_cpu: dict[str, float] = {}
     if args.once_n:
-        for name, (src, extra) in paths.items():
+        chosen = args.once_paths.split(",") if args.once_paths else list(paths)
+        for name, (src, extra) in ((k, v) for k, v in paths.items() if k in chosen):
             out = root / f"n{args.once_n}-{name}"
             once[name], once_cpu[name] = run_risk(src, args.once_n, out, extra)
             print(f"  n={args.once_n} {name:9s} once: {once[name]:7.1f} s wall, {once_cpu[name]:7.1f} s CPU")
@@ -148,7 +152,7 @@ def main() -> None:
             "once_s": once,
             "once_cpu_s": once_cpu,
             "once_speedup_vs_baseline": once["baseline"] / once["batched"] if "baseline" in once else None,
-            "once_speedup_vs_per_case": once["per-case"] / once["batched"] if once else None,
+            "once_speedup_vs_per_case": once["per-case"] / once["batched"] if "per-case" in once else None,
             "estimates_identical": identical,
             "loadavg_start": load0,
             "loadavg_end": load1,
