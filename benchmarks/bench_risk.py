@@ -78,6 +78,7 @@ def main() -> None:
     ap.add_argument(
         "--once-paths", default=None, help="paths of the --once-n runs (default all), e.g. batched,baseline"
     )
+    ap.add_argument("--paths", default=None, help="paths to time (default all), e.g. batched,baseline")
     ap.add_argument("--baseline-src", default=None, help="src folder of the code to compare with")
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--keep", default=None, help="keep the output folders here")
@@ -89,6 +90,8 @@ def main() -> None:
     }
     if args.baseline_src:
         paths["baseline"] = (args.baseline_src, [])
+    if args.paths:  # the batched path stays: the others are compared with it
+        paths = {k: v for k, v in paths.items() if k in {"batched", *args.paths.split(",")}}
     root = Path(args.keep or tempfile.mkdtemp(prefix="bench_risk_"))
     load0 = os.getloadavg()
     # warm the numba caches of each tree, the batched kernel too (6 cases of one length; not timed)
@@ -140,11 +143,13 @@ def main() -> None:
             "batch_size": args.batch_size,
             "median_s": med,
             "runs_s": times,
-            "speedup_vs_per_case": med["per-case"] / med["batched"],
+            "speedup_vs_per_case": med["per-case"] / med["batched"] if "per-case" in med else None,
             "speedup_vs_baseline": med["baseline"] / med["batched"] if "baseline" in med else None,
             "median_cpu_s": med_cpu,
             "cpu_s": cpu,
-            "cpu_speedup_vs_per_case": med_cpu["per-case"] / med_cpu["batched"],
+            "cpu_speedup_vs_per_case": med_cpu["per-case"] / med_cpu["batched"]
+            if "per-case" in med
+            else None,
             "cpu_speedup_vs_baseline": med_cpu["baseline"] / med_cpu["batched"]
             if "baseline" in med
             else None,
