@@ -45,8 +45,8 @@ def test_batched_records_equal_per_case_records(compiled):
         assert rec["case"] == ref["case"]
         outcomes.add(rec["row"]["outcome"])
     assert {"overturned", "completed"} <= outcomes
-    # the six runs of one length shared one kernel call; the others ran on their own
-    assert [r["meta"].get("batch") for r in got] == [6] * 6 + [1, 1]
+    # the six runs of one length shared one kernel call (meta "batch"); the others ran on their own
+    assert [r["meta"].get("batch") for r in got] == [6] * 6 + [None, None]
 
 
 def test_run_cases_batched_keeps_order_and_reports_each_batch(compiled):

@@ -159,7 +159,7 @@ def run_batch(
                     started=started,
                     rrd_path=rrd_paths[i],
                     rrd_unsafe_only=rrd_unsafe_only,
-                    meta={"batch": len(group)},
+                    meta={"batch": len(group)} if len(group) >= MIN_LANES else None,
                 )
     return records  # type: ignore[return-value]
 
