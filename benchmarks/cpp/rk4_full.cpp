@@ -367,8 +367,8 @@ int check_outcome(double t, const double* x, const double* k1, const Wheel& w, d
 }
 
 // RK4 with outcome checks, recording state, wheel quantities and loads every step.
-int integrate(const Inputs& in, double* x, long n_steps, std::vector<double>& out_x,
-              std::vector<Wheel>& out_wheel, std::vector<double>& out_aero, double* ev) {
+int integrate(const Inputs& in, double* x, long n_steps, double* out_x, Wheel* out_wheel,
+              double* out_aero, double* ev) {
   double k1[N_STATE], k2[N_STATE], k3[N_STATE], k4[N_STATE], xt[N_STATE], aero[5], sa[5];
   Wheel wheel, sw;
   const double dt = in.dt, h2 = 0.5 * dt, t_start = 0.0, hf = in.p[P_HF];
@@ -401,15 +401,18 @@ std::vector<double> read_block(FILE* f) {
   return v;
 }
 
+void set_scalars(Inputs& in, const double* s) {
+  in.V = s[0], in.kappa = s[1], in.cant = s[2], in.s_car0 = s[3], in.irr_s0 = s[4];
+  in.irr_ds = s[5], in.wind_t0 = s[6], in.wind_dt = s[7], in.theta_w = s[8], in.dt = s[9];
+}
+
 // Input: blocks [count (int64), float64 values]: scalars, p, minv, x0, irr_val (4, n),
 // irr_slope, wind_along, wind_vert, aero_tab (7, n).
 Inputs read_input(const char* path) {
   FILE* f = std::fopen(path, "rb");
   if (!f) std::exit(2);
   Inputs in;
-  std::vector<double> s = read_block(f);
-  in.V = s[0], in.kappa = s[1], in.cant = s[2], in.s_car0 = s[3], in.irr_s0 = s[4];
-  in.irr_ds = s[5], in.wind_t0 = s[6], in.wind_dt = s[7], in.theta_w = s[8], in.dt = s[9];
+  set_scalars(in, read_block(f).data());
   in.p = read_block(f), in.minv = read_block(f), in.x0 = read_block(f);
   in.irr_val = read_block(f), in.irr_slope = read_block(f);
   in.wind_along = read_block(f), in.wind_vert = read_block(f), in.aero_tab = read_block(f);
@@ -421,6 +424,38 @@ Inputs read_input(const char* path) {
 
 }  // namespace
 
+// In-process interface (bench_core.py builds this file as a shared library and calls it through
+// ctypes, interleaved with the numba kernels): the inputs are copied once into a handle, then
+// each rk4_run integrates from the state x (written in place) into the caller's output arrays
+// (rows of 62, 5 x 8 and 5 doubles, n_steps + 1 rows), as railwind's kernel does.
+extern "C" {
+void* rk4_create(const double* scalars, const double* p, long n_p, const double* minv,
+                 const double* irr_val, const double* irr_slope, long n_irr,
+                 const double* wind_along, const double* wind_vert, long n_wind,
+                 const double* aero_tab, long n_tab) {
+  Inputs* in = new Inputs;
+  set_scalars(*in, scalars);
+  in->p.assign(p, p + n_p);
+  in->minv.assign(minv, minv + N_DOF);
+  in->irr_val.assign(irr_val, irr_val + 4 * n_irr);
+  in->irr_slope.assign(irr_slope, irr_slope + 4 * n_irr);
+  in->wind_along.assign(wind_along, wind_along + n_wind);
+  in->wind_vert.assign(wind_vert, wind_vert + n_wind);
+  in->aero_tab.assign(aero_tab, aero_tab + 7 * n_tab);
+  in->n_irr = n_irr, in->n_wind = n_wind, in->n_tab = n_tab;
+  return in;
+}
+
+int rk4_run(void* h, double* x, long n_steps, double* out_x, double* out_wheel, double* out_aero,
+            double* ev) {
+  return integrate(*static_cast<Inputs*>(h), x, n_steps, out_x, reinterpret_cast<Wheel*>(out_wheel),
+                   out_aero, ev);
+}
+
+void rk4_free(void* h) { delete static_cast<Inputs*>(h); }
+}
+
+#ifndef RK4_NO_MAIN
 int main(int argc, char** argv) {
   if (argc != 5) {
     std::fprintf(stderr, "usage: %s input.bin n_steps repeats output.bin\n", argv[0]);
@@ -436,7 +471,7 @@ int main(int argc, char** argv) {
     x = in.x0;
     double ev[9] = {0, 0, 0, 0, NAN, 0, 0, -1, -INFINITY};
     const std::clock_t c0 = std::clock();
-    status = integrate(in, x.data(), n_steps, out_x, out_wheel, out_aero, ev);
+    status = integrate(in, x.data(), n_steps, out_x.data(), out_wheel.data(), out_aero.data(), ev);
     const double cpu = double(std::clock() - c0) / CLOCKS_PER_SEC;
     std::printf("%.6f\n", cpu / n_steps * 1e6);
   }
@@ -446,3 +481,4 @@ int main(int argc, char** argv) {
   std::fclose(f);
   return status;
 }
+#endif
