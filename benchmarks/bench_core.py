@@ -300,9 +300,19 @@ class CppRun:
         self._keep, self.lib = keep, lib  # the arrays outlive the handle (it copies them anyway)
         sc, p, minv, val, slope, along, vert, tab = (a.ctypes.data for a in keep)
         self.handle = lib.rk4_create(
-            sc, p, keep[1].size, minv, val, slope, keep[3].shape[1], along, vert, keep[5].size, tab,
+            sc,
+            p,
+            keep[1].size,
+            minv,
+            val,
+            slope,
+            keep[3].shape[1],
+            along,
+            vert,
+            keep[5].size,
+            tab,
             keep[7].shape[1],
-        )  # fmt: skip
+        )
         self.start = (sim.x.copy(), sim.events.copy())
 
     def __call__(self, steps: int) -> np.ndarray:
@@ -311,9 +321,14 @@ class CppRun:
         out_wheel = np.empty((steps + 1, 5, 8))
         out_aero = np.empty((steps + 1, 5))
         st = self.lib.rk4_run(
-            self.handle, x.ctypes.data, steps, out_x.ctypes.data, out_wheel.ctypes.data,
-            out_aero.ctypes.data, ev.ctypes.data,
-        )  # fmt: skip
+            self.handle,
+            x.ctypes.data,
+            steps,
+            out_x.ctypes.data,
+            out_wheel.ctypes.data,
+            out_aero.ctypes.data,
+            ev.ctypes.data,
+        )
         assert st == 0, st
         return x
 

@@ -35,7 +35,7 @@ from railwind.physics.dofs import (
     WY,
     WZ,
 )
-from railwind.physics.irregularities import hermite_eval
+from railwind.physics.irregularities import hermite_rails
 from railwind.physics.params import (
     CONTACT_CODE,
     CREEP_CODE,
@@ -101,11 +101,9 @@ from railwind.physics.params import (
 # Rows of the per-wheel output array ``wheel`` (shape (N_WHEEL_ROWS, 8)).
 W_P, W_Q, W_FLANGE, W_N, W_LIFT = 0, 1, 2, 3, 4
 N_WHEEL_ROWS = 5
-# Layout of the scratch array ``work``: generalised forces, then irregularity values and slopes.
+# The scratch array ``work`` holds the generalised forces.
 WORK_GF = 0
-WORK_RV = N_DOF
-WORK_RS = N_DOF + 4
-N_WORK = N_DOF + 8
+N_WORK = N_DOF
 # Layout of ``aero_out`` (loads of the last evaluation, for the record).
 A_FD, A_FL, A_MOV, A_WIND, A_YAW = 0, 1, 2, 3, 4
 N_AERO = 5
@@ -116,6 +114,10 @@ N_AERO = 5
 # bit-identical results across processes; strict IEEE costs < 2 % here (4.35 -> 4.40 us/step).
 FASTMATH = False
 JIT = dict(cache=True, fastmath=FASTMATH, error_model="numpy")
+# Kernels that allocate nothing compile without numba's runtime (NRT): no reference counting.
+# With it, every array argument that reached an inlined helper cost an atomic incref/decref
+# pair through a call per evaluation (some 20 per right-hand side, about a fifth of its time).
+JIT_NO_RC = dict(JIT, _nrt=False)
 
 # Integer mode codes of the packed switches (the packed array is float64: decode once per call).
 CREEP_LINEAR, CREEP_NONLINEAR, CREEP_PAPER = (CREEP_CODE[k] for k in ("linear", "nonlinear", "paper"))
@@ -167,16 +169,16 @@ def aero_hermite(angle_deg, k, tab):
 
 
 @njit(**JIT_INLINE)
-def aero_params(p, v):
-    """The car-body parameters :func:`aero_loads` reads, from column ``v`` of a (N_PARAMS, n)
-    parameter array: wind mode, air density, wind_to sign, reference areas of C_D, C_L, C_M."""
+def aero_params(p):
+    """The car-body parameters :func:`aero_loads` reads from a packed parameter array: wind
+    mode, air density, wind_to sign, reference areas of C_D, C_L, C_M."""
     return (
-        int(p[S_WINDMODE, v]),
-        p[P_RHO, v],
-        p[S_WINDTO, v],
-        p[P_AREF_D, v],
-        p[P_AREF_L, v],
-        p[P_AREF_M, v],
+        int(p[S_WINDMODE]),
+        p[P_RHO],
+        p[S_WINDTO],
+        p[P_AREF_D],
+        p[P_AREF_L],
+        p[P_AREF_M],
     )
 
 
@@ -411,28 +413,28 @@ def wheel_creep(sk, e, pswd, xi_y, inv_v, lam_r0, a, kappa, V, f11, f12, f22, f3
 
 
 @njit(**JIT_INLINE)
-def contact_params(p, v):
-    """The wheel-rail parameters :func:`wheelset_loads` reads, from column ``v`` of a
-    (N_PARAMS, n) parameter array, as one tuple: r0, a, lambda, mu, f11, f12, f22, f33, delta0,
+def contact_params(p):
+    """The wheel-rail parameters :func:`wheelset_loads` reads from a packed parameter array,
+    as one tuple: r0, a, lambda, mu, f11, f12, f22, f33, delta0,
     C_H, P_s, K_rz, C_rz, k_f, delta_f, creep-vertical switch, I_wy."""
     return (
-        p[P_R0, v],
-        p[P_A, v],
-        p[P_LAM, v],
-        p[P_MU, v],
-        p[P_F11, v],
-        p[P_F12, v],
-        p[P_F22, v],
-        p[P_F33, v],
-        p[P_DELTA0, v],
-        p[P_CH, v],
-        p[P_PS, v],
-        p[P_KRZ, v],
-        p[P_CRZ, v],
-        p[P_KF, v],
-        p[P_DF, v],
-        p[S_CREEPV, v],
-        p[P_IWY, v],
+        p[P_R0],
+        p[P_A],
+        p[P_LAM],
+        p[P_MU],
+        p[P_F11],
+        p[P_F12],
+        p[P_F22],
+        p[P_F33],
+        p[P_DELTA0],
+        p[P_CH],
+        p[P_PS],
+        p[P_KRZ],
+        p[P_CRZ],
+        p[P_KF],
+        p[P_DF],
+        p[S_CREEPV],
+        p[P_IWY],
     )
 
 
@@ -637,7 +639,7 @@ def call_constants(p, V, kappa, cant, theta_w):
     )
 
 
-@njit(**JIT)
+@njit(**JIT_NO_RC)
 def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work, aero_out):
     """:func:`rhs` with the per-call constants ``cc`` of :func:`call_constants` (the form the
     integrator calls four times per step); ``irr`` = (irr_s0, irr_ds, irr_val, irr_slope) and
@@ -646,7 +648,7 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work
     wind_t0, wind_dt, wind_along, wind_vert = wind
     V, kappa, _, theta_w, a_nc, g_n, inv_v, inv_r0, lam_r0, ps_krz, cos_w, sin_w = cc
     n = N_DOF
-    gf = work[WORK_GF : WORK_GF + n]
+    gf = work  # the generalised forces (a slice would be a view: a refcounted object per call)
     for i in range(n):
         gf[i] = 0.0
     pdelta = p[S_PDELTA] != 0.0
@@ -676,18 +678,15 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work
     # --- wheel-rail contact (spec §5, §14.2-14.4) ---
     contact_mode, creep_mode = int(p[S_CONTACT]), int(p[S_CREEP])
     flange, gyro_on = p[S_FLANGE] != 0.0, p[S_GYRO] != 0.0
-    rv = work[WORK_RV : WORK_RV + 4]
-    rs = work[WORK_RS : WORK_RS + 4]
     s_car = s_car0 + V * (t - t0)
     mw = p[P_MW]
-    p2 = p.reshape((p.shape[0], 1))  # the (N_PARAMS, n) form the tuple builders read
-    cp = contact_params(p2, 0)
+    cp = contact_params(p)
     kin = (V, kappa, inv_v, inv_r0, lam_r0, ps_krz)
     for iw in range(4):
         b = W0 + 4 * iw
         s_i = float(WHEELSET_BOGIE_SIGN_A[iw])
         s_j = float(WHEELSET_AXLE_SIGN_A[iw])
-        hermite_eval(irr_s0, irr_ds, irr_val, irr_slope, s_car + s_i * lc + s_j * lw, rv, rs)
+        rail = hermite_rails(irr_s0, irr_ds, irr_val, irr_slope, s_car + s_i * lc + s_j * lw)
         g_y, g_z, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr = wheelset_loads(
             (
                 x[b + WY],
@@ -699,7 +698,7 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work
                 x[n + b + WPHI],
                 x[n + b + WPSI],
             ),
-            (rv[0], rv[1], rv[2], rv[3], rs[0], rs[1], rs[2], rs[3]),
+            rail,
             kin,
             cp,
             contact_mode,
@@ -726,7 +725,7 @@ def rhs_core(t, x, dx, p, minv, cc, s_car0, t0, irr, wind, aero_tab, wheel, work
         gf[it + BZ] -= mt * g_n
     mc = p[P_MC]
     ua, uv = wind_sample(t, wind_t0, wind_dt, wind_along, wind_vert)
-    fd, fl_, mov, yaw = aero_loads(aero_params(p2, 0), V, ua, uv, theta_w, cos_w, sin_w, aero_tab)
+    fd, fl_, mov, yaw = aero_loads(aero_params(p), V, ua, uv, theta_w, cos_w, sin_w, aero_tab)
     aero_out[A_FD] = fd
     aero_out[A_FL] = fl_
     aero_out[A_MOV] = mov

@@ -18,6 +18,7 @@ from numba import njit
 from railwind.physics.dofs import BPHI, C0, DOF_UNITS, N_DOF, N_STATE
 from railwind.physics.equations import (
     JIT,
+    JIT_NO_RC,
     N_AERO,
     N_WHEEL_ROWS,
     N_WORK,
@@ -87,17 +88,72 @@ def rk4_integrate(
     grid); with ``record_state`` False ``out_x`` is not written. Returns
     ``(status, steps_done, rows_written)``.
     """
+    k = np.empty((5, N_STATE))  # the RK4 stages and the stage input
+    wheel = np.empty((2, N_WHEEL_ROWS, 8))  # recorded state's, scratch of stages 2-4
+    aero = np.empty((2, N_AERO))
+    return _rk4_steps(
+        x,
+        t_start,
+        n_steps,
+        dt,
+        V,
+        kappa,
+        cant,
+        s_car0,
+        irr,
+        wind,
+        theta_w,
+        aero_tab,
+        p,
+        minv,
+        record_every,
+        record_state,
+        out_x,
+        out_wheel,
+        out_aero,
+        events,
+        k,
+        x[:N_WORK].copy(),
+        wheel,
+        aero,
+    )
+
+
+@njit(**JIT_NO_RC)
+def _rk4_steps(
+    x,
+    t_start,
+    n_steps,
+    dt,
+    V,
+    kappa,
+    cant,
+    s_car0,
+    irr,
+    wind,
+    theta_w,
+    aero_tab,
+    p,
+    minv,
+    record_every,
+    record_state,
+    out_x,
+    out_wheel,
+    out_aero,
+    events,
+    k,
+    work,
+    wheels,
+    aeros,
+):
+    """The step loop of :func:`rk4_integrate` on the caller's scratch arrays (it allocates
+    nothing, so it runs without reference counting): ``k`` (5, 62) the stages k1..k4 and the
+    stage input, ``work`` (N_WORK,), ``wheels`` (2, 5, 8) and ``aeros`` (2, 5) the recorded
+    state's wheel quantities and loads, then the stages' scratch."""
     n = N_STATE
-    k1 = x.copy()
-    k2 = x.copy()
-    k3 = x.copy()
-    k4 = x.copy()
-    xt = x.copy()
-    work = x[:N_WORK].copy()
-    wheel = out_wheel[0].copy()
-    scratch_wheel = out_wheel[0].copy()
-    aero = out_aero[0].copy()
-    scratch_aero = out_aero[0].copy()
+    k1, k2, k3, k4, xt = k[0], k[1], k[2], k[3], k[4]
+    wheel, scratch_wheel = wheels[0], wheels[1]
+    aero, scratch_aero = aeros[0], aeros[1]
     h2 = 0.5 * dt
     rows = 0
     status = STATUS_OK
@@ -144,7 +200,7 @@ def rk4_integrate(
     return status, step, rows
 
 
-@njit(**JIT)
+@njit(**JIT_NO_RC)
 def check_outcome(t, x, k1, wheel, events, dt, hf):
     """Outcome of the state ``x`` at time ``t`` [s] whose derivative is ``k1`` and whose wheel
     quantities are ``wheel`` (5, 8); updates the lift timers and counters in ``events``.
@@ -190,7 +246,7 @@ def check_outcome(t, x, k1, wheel, events, dt, hf):
     return status
 
 
-@njit(**JIT)
+@njit(**JIT_NO_RC)
 def state_is_sane(x, k1):
     """False if ``x`` or its derivative ``k1`` is non-finite or beyond the divergence guards."""
     for i in range(N_STATE):
@@ -206,7 +262,7 @@ def state_is_sane(x, k1):
     return True
 
 
-@njit(**JIT)
+@njit(**JIT_NO_RC)
 def record_row(row, x, wheel, aero, record_state, out_x, out_wheel, out_aero):
     """Copy the state (if ``record_state``), wheel quantities and loads into row ``row``."""
     if record_state:

@@ -34,6 +34,7 @@ __all__ = [
     "IrregularityProfile",
     "generate_irregularities",
     "hermite_eval",
+    "hermite_rails",
     "ore_band_variance",
     "ore_psd",
 ]
@@ -236,29 +237,44 @@ def hermite_eval(s0_m, ds_m, values, slopes, s_m, out_val, out_slope):  # pragma
     out_val, out_slope : ndarray (4,), float64
         Outputs.
     """
+    rail = hermite_rails(s0_m, ds_m, values, slopes, s_m)
+    for c in range(4):
+        out_val[c] = rail[c]
+        out_slope[c] = rail[4 + c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def hermite_rails(s0_m, ds_m, values, slopes, s_m):  # pragma: no cover - njit
+    """:func:`hermite_eval` returning the values: (y_rL, y_rR, z_rL, z_rR) [m] then their slopes
+    [m/m] as one 8-tuple (the right-hand side keeps them in registers: no stores into a scratch
+    array, no array views)."""
     n = values.shape[1]
     inv_ds = 1.0 / ds_m  # one division instead of two (called 16 times per RK4 step)
     x = (s_m - s0_m) * inv_ds
     if not x >= 0.0:  # before the start, or NaN
-        fill = x if x != x else 0.0
-        for c in range(4):
-            out_val[c] = fill
-            out_slope[c] = fill
-        return
+        f = x if x != x else 0.0
+        return f, f, f, f, f, f, f, f
     if x >= n - 1:  # hold the last value beyond the end
-        for c in range(4):
-            out_val[c] = values[c, n - 1]
-            out_slope[c] = 0.0
-        return
+        j = n - 1
+        return values[0, j], values[1, j], values[2, j], values[3, j], 0.0, 0.0, 0.0, 0.0
     i = int(x)
     h01, h10, h11, d01, d10, d11 = hermite_basis(x - i, ds_m, inv_ds)
-    for c in range(4):
-        y0 = values[c, i]
-        dy = values[c, i + 1] - y0
-        m0 = slopes[c, i]
-        m1 = slopes[c, i + 1]
-        out_val[c] = y0 + h01 * dy + h10 * m0 + h11 * m1
-        out_slope[c] = d01 * dy + d10 * m0 + d11 * m1
+    d = (
+        values[0, i + 1] - values[0, i],
+        values[1, i + 1] - values[1, i],
+        values[2, i + 1] - values[2, i],
+        values[3, i + 1] - values[3, i],
+    )
+    return (
+        values[0, i] + h01 * d[0] + h10 * slopes[0, i] + h11 * slopes[0, i + 1],
+        values[1, i] + h01 * d[1] + h10 * slopes[1, i] + h11 * slopes[1, i + 1],
+        values[2, i] + h01 * d[2] + h10 * slopes[2, i] + h11 * slopes[2, i + 1],
+        values[3, i] + h01 * d[3] + h10 * slopes[3, i] + h11 * slopes[3, i + 1],
+        d01 * d[0] + d10 * slopes[0, i] + d11 * slopes[0, i + 1],
+        d01 * d[1] + d10 * slopes[1, i] + d11 * slopes[1, i + 1],
+        d01 * d[2] + d10 * slopes[2, i] + d11 * slopes[2, i + 1],
+        d01 * d[3] + d10 * slopes[3, i] + d11 * slopes[3, i + 1],
+    )
 
 
 def _readonly(a: np.ndarray, name: str) -> np.ndarray:
