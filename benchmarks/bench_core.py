@@ -355,25 +355,25 @@ class BatchRun:
 OTHER_CHILD = r"""
 import sys, time
 sys.path.insert(0, {bench_dir!r})
-from bench_core import ScalarRun
-run = ScalarRun()
+from bench_core import BatchRun, ScalarRun
+run = ScalarRun() if {lanes} == 0 else BatchRun({lanes}, 1)
 run(10)
 for line in sys.stdin:
     steps = int(line)
     c0, t0 = time.thread_time(), time.perf_counter()
-    x = run(steps)
-    print(time.thread_time() - c0, time.perf_counter() - t0, x.tobytes().hex()[:32], flush=True)
+    run(steps)
+    print(time.thread_time() - c0, time.perf_counter() - t0, flush=True)
 """
 
 
-class OtherScalarRun:
-    """The scalar kernel of another source tree (``src`` of an older commit) in a child process
-    that runs a chunk when told, so it interleaves with this process's figures. Its clocks are
-    read in the child."""
+class OtherRun:
+    """The scalar kernel (``lanes`` 0) or the batched kernel of another source tree (``src`` of
+    an older commit, or of a variant) in a child process that runs a chunk when told, so it
+    interleaves with this process's figures. Its clocks are read in the child."""
 
-    def __init__(self, src: str) -> None:
+    def __init__(self, src: str, lanes: int = 0) -> None:
         env = dict(os.environ, PYTHONPATH=src)
-        code = OTHER_CHILD.format(bench_dir=os.path.dirname(os.path.abspath(__file__)))
+        code = OTHER_CHILD.format(bench_dir=os.path.dirname(os.path.abspath(__file__)), lanes=lanes)
         self.proc = subprocess.Popen(
             [sys.executable, "-c", code], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
         )
@@ -381,7 +381,7 @@ class OtherScalarRun:
     def timed(self, steps: int) -> tuple[float, float]:
         self.proc.stdin.write(f"{steps}\n")
         self.proc.stdin.flush()
-        cpu, wall, _ = self.proc.stdout.readline().split()
+        cpu, wall = self.proc.stdout.readline().split()
         return float(cpu), float(wall)
 
     def close(self) -> None:
@@ -392,7 +392,7 @@ class OtherScalarRun:
 def _timed(run, steps: int) -> tuple[float, float]:
     """(CPU time of this thread, wall time) [s] of one chunk. The kernels run on the calling
     thread (numba, ctypes); a threaded batch is timed by wall time only."""
-    if isinstance(run, OtherScalarRun):
+    if isinstance(run, OtherRun):
         return run.timed(steps)
     c0, t0 = time.thread_time(), time.perf_counter()
     run(steps)
@@ -459,7 +459,7 @@ def kernels_side_by_side(rounds: int, chunk_ms: float, sizes=(8, 16, 32, 64), ot
     if cpp is not None:
         runs["cpp"] = cpp
     if other_src:
-        runs["other"] = OtherScalarRun(other_src)
+        runs["other"] = OtherRun(other_src)
     per = {k: (best if k == "batched" else 1) for k in runs}
     rows = interleaved(runs, per, rounds, chunk_s)
     if other_src:

@@ -56,6 +56,7 @@ from railwind.physics.equations import (
     A_YAW,
     JIT,
     JIT_INLINE,
+    JIT_NO_RC,
     N_AERO,
     N_WHEEL_ROWS,
     W_FLANGE,
@@ -93,7 +94,8 @@ from railwind.physics.irregularities import hermite_basis
 from railwind.physics.params import N_PARAMS
 from railwind.physics.simulator import V_MIN_MS, Chunk, Simulator
 
-JIT_BATCH = dict(JIT, nogil=True)
+# no reference counting in the block kernels (they allocate nothing; equations.JIT_NO_RC)
+JIT_BATCH = dict(JIT_NO_RC, nogil=True)
 
 # Lanes per block: the arena of a block is one flat array in which row r of lane v sits at
 # r * W + v. With W a compile-time constant every access of a loop is a constant offset from
@@ -567,49 +569,54 @@ def batch_check(a, dt):
             within = abs(xv) <= DIVERGED_DISP if i < dofs.N_DOF else abs(kv) <= lim
             ok = math.isfinite(xv) & math.isfinite(kv) & within
             a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
-    for v in range(W):
-        if a[ix(L_ACTIVE, v)] != 0.0:
-            a[ix(L_STATUS, v)] = _check_lane(a, v, dt)
+    for v in range(W):  # the outcome rules, branch-free (vectorised); stopped lanes keep theirs
+        _check_lane(a, v, dt, a[ix(L_ACTIVE, v)] != 0.0)
 
 
 @njit(**JIT_INLINE)
-def _check_lane(a, v, dt):
-    """The lift, derailment and overturning rules of check_outcome for lane ``v``."""
+def _check_lane(a, v, dt, active):
+    """The lift, derailment and overturning rules of check_outcome for lane ``v`` as selects:
+    every event row and the status row are written with their new value where the lane is
+    ``active`` and their old one elsewhere (the same values as the scalar kernel's branches)."""
     t = a[ix(L_T, v)]
     e = R_EV
     st = STATUS_OK
     fresh = t > a[ix(e + EV_CHECKED_T, v)]
-    a[ix(e + EV_CHECKED_T, v)] = t
+    wheel_no = a[ix(e + EV_STATUS_WHEEL, v)]
     any_lift = False
     for k in range(8):
-        if a[ix(R_WHEEL + 8 * W_N + k, v)] == 0.0:
-            any_lift = True
-            if a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + prm.P_HF, v)]:
-                st = STATUS_DERAILED
-                a[ix(e + EV_STATUS_WHEEL, v)] = k
-    if any_lift and fresh:
-        a[ix(e + EV_LIFT_STEPS, v)] += 1.0
-        if math.isnan(a[ix(e + EV_FIRST_LIFT_T, v)]):
-            a[ix(e + EV_FIRST_LIFT_T, v)] = t
+        lifted = a[ix(R_WHEEL + 8 * W_N + k, v)] == 0.0
+        derailed = lifted & (a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + prm.P_HF, v)])
+        any_lift |= lifted
+        st = STATUS_DERAILED if derailed else st
+        wheel_no = float(k) if derailed else wheel_no
+    count = any_lift & fresh
+    steps = a[ix(e + EV_LIFT_STEPS, v)]
+    first = a[ix(e + EV_FIRST_LIFT_T, v)]
+    new_steps = steps + 1.0 if count else steps
+    new_first = t if count & math.isnan(first) else first
     for b in range(2):
         for side in range(2):
             slot = e + EV_LIFT_TIMER + 2 * b + side
             n_front = a[ix(R_WHEEL + 8 * W_N + 4 * b + side, v)]
             n_rear = a[ix(R_WHEEL + 8 * W_N + 4 * b + 2 + side, v)]
-            if n_front == 0.0 and n_rear == 0.0:
-                if fresh:
-                    a[ix(slot, v)] += dt
-                if a[ix(slot, v)] >= OVERTURN_LIFT_S - 0.5 * dt and st == STATUS_OK:
-                    st = STATUS_OVERTURNED
-                    a[ix(e + EV_STATUS_WHEEL, v)] = 2 * b + side
-            else:
-                a[ix(slot, v)] = 0.0
-    if abs(a[ix(R_XS + dofs.C0 + dofs.BPHI, v)]) >= OVERTURN_ROLL_RAD and st == STATUS_OK:
-        st = STATUS_OVERTURNED
-        a[ix(e + EV_STATUS_WHEEL, v)] = -1
-    if a[ix(L_SANE, v)] == 0.0:
-        st = STATUS_DIVERGED  # overrides an outcome seen in the same step
-    return st
+            both = (n_front == 0.0) & (n_rear == 0.0)
+            timer = a[ix(slot, v)]
+            timer = timer + dt if both & fresh else timer
+            over = both & (timer >= OVERTURN_LIFT_S - 0.5 * dt) & (st == STATUS_OK)
+            st = STATUS_OVERTURNED if over else st
+            wheel_no = float(2 * b + side) if over else wheel_no
+            timer = timer if both else 0.0
+            a[ix(slot, v)] = timer if active else a[ix(slot, v)]
+    roll = (abs(a[ix(R_XS + dofs.C0 + dofs.BPHI, v)]) >= OVERTURN_ROLL_RAD) & (st == STATUS_OK)
+    st = STATUS_OVERTURNED if roll else st
+    wheel_no = -1.0 if roll else wheel_no
+    st = STATUS_DIVERGED if a[ix(L_SANE, v)] == 0.0 else st  # overrides an outcome of the same step
+    a[ix(e + EV_CHECKED_T, v)] = t if active else a[ix(e + EV_CHECKED_T, v)]
+    a[ix(e + EV_STATUS_WHEEL, v)] = wheel_no if active else a[ix(e + EV_STATUS_WHEEL, v)]
+    a[ix(e + EV_LIFT_STEPS, v)] = new_steps if active else steps
+    a[ix(e + EV_FIRST_LIFT_T, v)] = new_first if active else first
+    a[ix(L_STATUS, v)] = float(st) if active else a[ix(L_STATUS, v)]
 
 
 # The row-by-row loops below run over whole row blocks (rows r0 .. r0 + m of all W lanes are
@@ -754,7 +761,7 @@ def rk4_batch(
             _rk4_update(a, dt)
 
 
-@njit(**JIT_BATCH)
+@njit(**dict(JIT, nogil=True))
 def _fill_call_constants(arena, speed, kappa, cant, theta_w):
     """Per-call constants of every lane, with the scalar kernel's own function."""
     p_lane = np.empty(N_PARAMS)
