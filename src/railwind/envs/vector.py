@@ -6,7 +6,7 @@ vectorization_mode="vector_entry_point")`` builds a :class:`SpeedAdvisoryV1Vecto
 and steps them as the single env does, split in three: each env's Python "before physics"
 (speed command, track and wind inputs), one :class:`~railwind.physics.batched.BatchSimulator`
 call for all envs whose train is integrated this step (the kernel releases the GIL and runs its
-blocks of 8 vehicles on ``threads`` threads), and each env's "after physics" (index stream,
+blocks of 32 vehicles on ``threads`` threads), and each env's "after physics" (index stream,
 cost, reward, observation). The batch lanes are bit-identical to ``Simulator.advance``, so every
 env of the vector gives the same bits as a single env with the same seed.
 
@@ -56,7 +56,7 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
     autoreset_mode : {"next_step", "same_step"} or gymnasium.vector.AutoresetMode
         Gymnasium's autoreset mode (default ``NEXT_STEP``).
     threads : int, optional
-        Kernel threads (default: the CPU count, at most one per block of 8 envs).
+        Kernel threads (default: the CPU count, at most one per block of 32 envs).
     render_mode : str, optional
         Each env's render mode; :meth:`render` returns a tuple of the envs' renders.
     **kwargs

@@ -101,7 +101,11 @@ JIT_BATCH = dict(JIT_NO_RC, nogil=True)
 # r * W + v. With W a compile-time constant every access of a loop is a constant offset from
 # one base pointer, so LLVM proves the rows independent and vectorises without runtime alias
 # checks (with a (rows, n) array of run-time stride it gave up: too many checks).
-W = 8
+# 32 lanes: with 8, LLVM fully unrolled the short lane loops and then left them scalar (numba runs
+# no SLP vectoriser), so only some loops vectorised; 32 measured 1.4x faster per vehicle-step than
+# 8 (the outcome rules 4x), 16 in between. A batch is padded to whole blocks (padding lanes are
+# computed too), so batches of a multiple of 32 use the kernel fully.
+W = 32
 # Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
 # generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
 R_XS = 0
@@ -620,7 +624,7 @@ def _check_lane(a, v, dt, active):
 
 
 # The row-by-row loops below run over whole row blocks (rows r0 .. r0 + m of all W lanes are
-# one contiguous run): a loop of 8 lanes is fully unrolled by LLVM and then left scalar.
+# one contiguous run).
 @njit(**JIT_INLINE)
 def _stage_input(a, h, rk):
     """Derivative input R_X = R_XS + h * (stage rows ``rk``)."""
