@@ -368,11 +368,12 @@ for line in sys.stdin:
 
 class OtherRun:
     """The scalar kernel (``lanes`` 0) or the batched kernel of another source tree (``src`` of
-    an older commit, or of a variant) in a child process that runs a chunk when told, so it
-    interleaves with this process's figures. Its clocks are read in the child."""
+    an older commit, or of a variant) in a child process (with extra environment variables
+    ``env``, such as ``NUMBA_CPU_FEATURES``) that runs a chunk when told, so it interleaves with
+    this process's figures. Its clocks are read in the child."""
 
-    def __init__(self, src: str, lanes: int = 0) -> None:
-        env = dict(os.environ, PYTHONPATH=src)
+    def __init__(self, src: str, lanes: int = 0, env: dict | None = None) -> None:
+        env = dict(os.environ, PYTHONPATH=src, **(env or {}))
         code = OTHER_CHILD.format(bench_dir=os.path.dirname(os.path.abspath(__file__)), lanes=lanes)
         self.proc = subprocess.Popen(
             [sys.executable, "-c", code], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True

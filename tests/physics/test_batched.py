@@ -174,3 +174,37 @@ def test_new_wind_between_calls_is_used():
             assert cb.status == STATUS_OK
     assert bs._irr.shape[0] == 1
     assert not np.array_equal(batch[0].x, batch[1].x)
+
+
+def test_two_blocks_on_two_threads_bit_identical():
+    # more lanes than one block: the blocks run on two threads (and the last one is padded)
+    from railwind.physics.batched import W
+
+    profiles: dict = {}
+    picks = [i % 5 for i in range(W + 3)]  # lanes that complete the run
+    batch = [_lane(i, profiles) for i in picks]
+    scalar = [_lane(i, profiles) for i in picks]
+    bs = BatchSimulator(batch, threads=2)
+    assert bs.n_blocks == 2 and bs.threads == 2
+    chunks = bs.advance(300, [LANES[i][1] for i in picks], KAPPA, CANT, record_every=3)
+    for cb, sb, ss, i in zip(chunks, batch, scalar, picks, strict=True):
+        _assert_same(cb, ss.advance(300, LANES[i][1], KAPPA, CANT, record_every=3), sb, ss)
+
+
+def test_replace_sims_packs_only_the_new_profile():
+    # a vector env's reset gives one lane a new Simulator on a new profile: the batch keeps
+    # the other lanes' packed profiles and still equals the scalar kernel
+    profiles: dict = {}
+    batch = [_lane(0, profiles), _lane(1, profiles)]
+    scalar = [_lane(0, profiles), _lane(1, profiles)]
+    bs = BatchSimulator(batch, threads=1)
+    for cb, sb, ss in zip(bs.advance(200, 30.0, KAPPA, CANT), batch, scalar, strict=True):
+        _assert_same(cb, ss.advance(200, 30.0, KAPPA, CANT), sb, ss)
+    slot0 = bs._profile_of[0]
+    batch[1], scalar[1] = _lane(4, profiles), _lane(4, profiles)
+    bs.replace_sims(batch)
+    for cb, sb, ss in zip(bs.advance(200, 30.0, KAPPA, CANT), batch, scalar, strict=True):
+        _assert_same(cb, ss.advance(200, 30.0, KAPPA, CANT), sb, ss)
+    assert bs._profile_of[0] == slot0 and bs._irr.shape[0] == 2
+    with pytest.raises(ParameterError, match="sims has 0 simulators"):
+        bs.replace_sims([])

@@ -33,7 +33,7 @@ from gymnasium.vector.utils import batch_space
 
 from railwind.envs.speed_advisory_v1 import SpeedAdvisoryV1Env
 from railwind.errors import ParameterError
-from railwind.physics.batched import BatchSimulator
+from railwind.physics.batched import BatchSimulator, W
 
 __all__ = ["SpeedAdvisoryV1VectorEnv"]
 
@@ -198,11 +198,14 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
         if not lanes:
             return {}
         sims = [self.envs[i].sim for i in lanes]
-        # a new batch when the set of simulators changes (a reset makes a new Simulator; a
-        # stopping train drops out); otherwise the packed irregularities are reused
-        old = self._batch.sims if self._batch is not None else []
-        if len(old) != len(sims) or any(a is not b for a, b in zip(old, sims, strict=True)):
+        # the set of simulators changes when a reset makes a new Simulator or a stopping train
+        # drops out; the batch (with its packed irregularities) is kept while the block count is
+        # the same
+        b = self._batch
+        if b is None or b.n_blocks != -(-len(sims) // W):
             self._batch = BatchSimulator(sims, threads=self.threads)
+        elif len(b.sims) != len(sims) or any(x is not y for x, y in zip(b.sims, sims, strict=True)):
+            b.replace_sims(sims)  # only the new simulators' rail profiles are packed
         n_sub = self.envs[0].n_substeps
         chunks = self._batch.advance(
             n_sub,

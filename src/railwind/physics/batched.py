@@ -829,11 +829,7 @@ class BatchSimulator:
             raise ParameterError("sims must hold at least one Simulator")
         self.dt_s = sims[0].dt_s
         self._aero_tab = sims[0]._aero_tab
-        for i, s in enumerate(sims):
-            if s.dt_s != self.dt_s:
-                raise ParameterError(f"sims[{i}].dt_s={s.dt_s!r} differs from sims[0].dt_s={self.dt_s!r}")
-            if not np.array_equal(s._aero_tab, self._aero_tab):
-                raise ParameterError(f"sims[{i}] has a different aerodynamic table from sims[0]")
+        self._check(sims)
         self.sims = sims
         self.n_blocks = -(-len(sims) // W)
         n_cpu = os.cpu_count() or 1
@@ -843,6 +839,28 @@ class BatchSimulator:
         self._arena = np.zeros((self.n_blocks, N_ROWS * W))
         self._irr_keys: list[tuple] = []
         self._wind_keys: list[tuple] = []
+        self._irr: np.ndarray | None = None
+        self._slots: dict[int, tuple[int, object]] = {}
+
+    def _check(self, sims: list[Simulator]) -> None:
+        for i, s in enumerate(sims):
+            if s.dt_s != self.dt_s:
+                raise ParameterError(f"sims[{i}].dt_s={s.dt_s!r} differs from sims[0].dt_s={self.dt_s!r}")
+            if not np.array_equal(s._aero_tab, self._aero_tab):
+                raise ParameterError(f"sims[{i}] has a different aerodynamic table from sims[0]")
+
+    def replace_sims(self, sims: Sequence[Simulator]) -> None:
+        """Step these simulators from now on (a vector env's reset makes a new ``Simulator``):
+        as many blocks as before, the same ``dt_s`` and aerodynamic table. The packed rail
+        profiles that are still in use are kept, so only new profiles are copied."""
+        sims = list(sims)
+        if not sims or -(-len(sims) // W) != self.n_blocks:
+            raise ParameterError(
+                f"sims has {len(sims)} simulators; this batch takes {(self.n_blocks - 1) * W + 1} to "
+                f"{self.n_blocks * W} (a new BatchSimulator takes any number)"
+            )
+        self._check(sims)
+        self.sims = sims
 
     def __len__(self) -> int:
         return len(self.sims)
@@ -858,17 +876,7 @@ class BatchSimulator:
         irr_keys = [(s.irregularities, s._irr[2]) for s in self.sims]
         if not _same_keys(irr_keys, self._irr_keys):
             self._irr_keys = irr_keys
-            profiles: dict[int, int] = {}  # a profile object shared by simulators is stored once
-            self._profile_of = [
-                profiles.setdefault(id(self._lane_sim(j).irregularities), len(profiles))
-                for j in range(n_lanes)
-            ]
-            m = max(s._irr[2].shape[1] for s in self.sims)
-            self._irr = np.zeros((len(profiles), m, 2 * 4))  # node-major: values then slopes
-            for j in range(n_lanes):
-                sim, i = self._lane_sim(j), self._profile_of[j]
-                k = sim._irr[2].shape[1]
-                self._irr[i, :k, :4], self._irr[i, :k, 4:] = sim._irr[2].T, sim._irr[3].T
+            self._pack_profiles()
         wind_keys = [
             (w, w.along_ms, w.vertical_ms, w.t0_s, w.dt_s, w.angle_deg) for w in (s.wind for s in self.sims)
         ]
@@ -880,6 +888,28 @@ class BatchSimulator:
                 w = self._lane_sim(j).wind
                 self._wind_along[j, : w.along_ms.shape[0]] = w.along_ms
                 self._wind_vert[j, : w.vertical_ms.shape[0]] = w.vertical_ms
+
+    def _pack_profiles(self) -> None:
+        """Node-major copies of the lanes' rail profiles (values then slopes per node), one slot
+        per distinct profile object (shared by simulators: stored once); the slots of profiles
+        still in use are kept, new ones take free slots (all are repacked when they do not fit)."""
+        lanes = [self._lane_sim(j) for j in range(self.n_blocks * W)]
+        need = {id(s.irregularities): s for s in lanes}
+        m = max(s._irr[2].shape[1] for s in need.values())
+        keep = {k: v for k, v in self._slots.items() if k in need}
+        if self._irr is None or m > self._irr.shape[1] or len(need) > self._irr.shape[0]:
+            self._irr = np.zeros((len(need), m, 2 * 4))
+            keep = {}
+        used = {slot for slot, _ in keep.values()}
+        free = (i for i in range(self._irr.shape[0]) if i not in used)
+        for k, sim in need.items():
+            if k not in keep:
+                _, _, val, slope = sim._irr
+                slot, n = next(free), val.shape[1]
+                self._irr[slot, :n, :4], self._irr[slot, :n, 4:] = val.T, slope.T
+                keep[k] = (slot, sim.irregularities)  # holding the profile keeps its id unique
+        self._slots = keep
+        self._profile_of = [keep[id(s.irregularities)][0] for s in lanes]
 
     def _pack_lanes(self) -> np.ndarray:
         """State, parameters, events and per-lane inputs into the arena; returns theta_w."""
