@@ -234,14 +234,17 @@ def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
     return out
 
 
-def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] = (8, 16)) -> dict:
-    """Env steps/s of the native v1 vector env at each of ``sizes`` envs (2 kernel threads) and
+def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] | None = None) -> dict:
+    """Env steps/s of the native v1 vector env at each of ``sizes`` envs (default: one and two
+    blocks of the batched kernel, :data:`railwind.physics.batched.W` lanes each; 2 kernel threads) and
     of gymnasium's AsyncVectorEnv with 2 spawned workers (one env each), the same random
     policy and seeds, repeats interleaved; medians and the ratio native / async."""
     import gymnasium as gym
 
     import railwind.envs  # noqa: F401
+    from railwind.physics.batched import W
 
+    sizes = sizes or (W, 2 * W)
     env_id = "railwind/SpeedAdvisory-v1"
     vecs = {
         "async": gym.make_vec(
@@ -277,6 +280,10 @@ def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] = (8, 16)) ->
         "rates": rates,
         "best": best,
         "ratio": med[best] / med["async"],
+        # the repeats interleave, so each repeat's own ratio is measured under one load
+        "ratio_per_repeat_median": statistics.median(
+            b / a for b, a in zip(rates[best], rates["async"], strict=True)
+        ),
         "steps": steps,
         "repeats": repeats,
         "loadavg_1min": os.getloadavg()[0],
@@ -312,7 +319,8 @@ def main() -> None:
         rates = ", ".join(f"{k} {v:.0f}" for k, v in nv["env_steps_per_s"].items())
         print(
             f"SpeedAdvisory-v1 vector envs, env steps/s (medians of {nv['repeats']}): {rates}; "
-            f"{nv['best']} / async(2 workers) = {nv['ratio']:.2f} (goal >= 3); "
+            f"{nv['best']} / async(2 workers) = {nv['ratio']:.2f} (median of the per-repeat ratios "
+            f"{nv['ratio_per_repeat_median']:.2f}; goal >= 3); "
             f"load average {nv['loadavg_1min']:.1f} on {os.cpu_count()} cores"
         )
     if args.json:
