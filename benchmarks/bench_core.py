@@ -10,9 +10,14 @@ Figures (medians of repeats, one core):
    kernel's source) and the floor it implies at this machine's measured scalar flop rate.
 
 4. the scalar kernel, a C++ -O3 port of the same right-hand side and RK4 step
-   (``benchmarks/cpp/rk4_full.cpp``, built with g++ here) and the batched kernel
-   (:mod:`railwind.physics.batched`) at several batch sizes, interleaved in one run, with the
-   vector-instruction counts of the batched hot loops.
+   (``benchmarks/cpp/rk4_full.cpp``, built with g++ here as a shared library and called
+   in-process through ctypes) and the batched kernel (:mod:`railwind.physics.batched`),
+   interleaved in ~60 ms chunks over 31 rounds in a rotating order, so that a slow stretch of a
+   few seconds (another process, a frequency change) touches all of them alike; the figures are
+   CPU times of the calling thread, and the ratios are medians of the per-round ratios. Also
+   the best batch size, the all-cores figure, the vector-instruction counts of the batched hot
+   loops and, with ``--avx512``, the batched kernel with 512-bit vectors in a child process.
+   ``--compare-src OLD/src`` adds the scalar kernel of another checkout (a child process).
 
 Run: ``python benchmarks/bench_core.py`` (about 3 minutes); ``--json`` prints a JSON summary
 last; ``--kernels-only`` runs only part 4.
@@ -431,7 +436,18 @@ def _median_ratio(num: np.ndarray, den: np.ndarray) -> tuple[float, float, float
     return float(q[0]), float(q[1]), float(q[2])
 
 
-def kernels_side_by_side(rounds: int, chunk_ms: float, sizes=(8, 16, 32, 64), other_src=None) -> dict:
+def features_512() -> str:
+    """``NUMBA_CPU_FEATURES`` for 512-bit vectors: this CPU's features without LLVM's
+    preference for 256-bit vectors (process-wide, so only a child process gets it)."""
+    import llvmlite.binding as ll
+
+    ll.initialize_native_target()
+    return ll.get_host_cpu_features().flatten() + ",-prefer-256-bit"
+
+
+def kernels_side_by_side(
+    rounds: int, chunk_ms: float, sizes=(32, 64, 128), other_src=None, avx512=False
+) -> dict:
     """The scalar kernel, the C++ port (in-process) and the batched kernel at its best batch size,
     interleaved in short chunks over many rounds; per-round ratios and medians. The best batch
     size comes from a first interleaved pass over ``sizes``; the all-cores figure from a third
@@ -461,10 +477,16 @@ def kernels_side_by_side(rounds: int, chunk_ms: float, sizes=(8, 16, 32, 64), ot
         runs["cpp"] = cpp
     if other_src:
         runs["other"] = OtherRun(other_src)
-    per = {k: (best if k == "batched" else 1) for k in runs}
+    if avx512:
+        import railwind
+
+        src = os.path.dirname(os.path.dirname(os.path.abspath(railwind.__file__)))
+        runs["batched512"] = OtherRun(src, best, env={"NUMBA_CPU_FEATURES": features_512()})
+    per = {k: (best if k.startswith("batched") else 1) for k in runs}
     rows = interleaved(runs, per, rounds, chunk_s)
-    if other_src:
-        runs["other"].close()
+    for run in runs.values():
+        if isinstance(run, OtherRun):
+            run.close()
     par = interleaved(
         {"one": runs["batched"], "all": BatchRun(best * n_cpu, n_cpu)},
         {"one": best, "all": best * n_cpu},
@@ -523,6 +545,15 @@ def report_kernels(k: dict) -> dict:
         f"  batched, {best:3d} vehicles   : {med['batched']:6.3f} µs per vehicle-step, "
         f"{r[0]:.3f}x [{r[1]:.3f}, {r[2]:.3f}] the scalar kernel (wall time: {rw:.3f}x)"
     )
+    if "batched512" in rows:
+        r = _median_ratio(s, rows["batched512"][:, 0])
+        m512 = float(np.median(rows["batched512"][:, 0]))
+        print(
+            f"  batched, 512-bit vectors : {m512:6.3f} µs per vehicle-step, {r[0]:.3f}x "
+            f"[{r[1]:.3f}, {r[2]:.3f}] the scalar kernel (a child process with NUMBA_CPU_FEATURES=...,"
+            "-prefer-256-bit)"
+        )
+        out.update(batched512_us_per_vehicle_step=m512, batched512_speedup_vs_scalar=r[0])
     sizes = ", ".join(f"{n}: {np.median(v[:, 0]):.3f}" for n, v in k["by_size"].items())
     print(f"  batch sizes ({k['size_rounds']} interleaved rounds, µs per vehicle-step): {sizes}")
     par = k["par"]
@@ -564,6 +595,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--compare-src",
         help="the src/ directory of another checkout: its scalar kernel joins the rounds (a child process)",
+    )
+    ap.add_argument(
+        "--avx512", action="store_true", help="add the batched kernel with 512-bit vectors (a child process)"
     )
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
