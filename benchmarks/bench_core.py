@@ -601,7 +601,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
-    kernels = report_kernels(kernels_side_by_side(args.rounds, args.chunk_ms, other_src=args.compare_src))
+    kernels = report_kernels(
+        kernels_side_by_side(args.rounds, args.chunk_ms, other_src=args.compare_src, avx512=args.avx512)
+    )
     if args.kernels_only:
         print(f"load average at start: {load0:.2f} on {os.cpu_count()} cores")
         if args.json:
