@@ -360,7 +360,8 @@ class BatchRun:
 OTHER_CHILD = r"""
 import sys, time
 sys.path.insert(0, {bench_dir!r})
-from bench_core import BatchRun, ScalarRun
+from bench_core import BatchRun, ScalarRun, keep_freed_memory
+keep_freed_memory()
 run = ScalarRun() if {lanes} == 0 else BatchRun({lanes}, 1)
 run(10)
 for line in sys.stdin:
@@ -393,6 +394,23 @@ class OtherRun:
     def close(self) -> None:
         self.proc.stdin.close()
         self.proc.wait()
+
+
+def keep_freed_memory() -> bool:
+    """Keep freed memory in this process's heap (glibc ``mallopt``: no ``mmap`` for large blocks,
+    no trimming), so that after a warm-up round no kernel's output arrays cost page faults. On
+    this VM a first touch costs about 30 µs per 4 KB page (measured with ``ru_minflt``): a fresh
+    50 MB record would double a 60 ms chunk, and which chunk meets fresh memory depends on the
+    allocation history, not on the kernel. False where glibc is not there."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"))
+        m_trim_threshold, m_mmap_max = -1, -4
+        return bool(libc.mallopt(m_mmap_max, 0)) and bool(libc.mallopt(m_trim_threshold, 2**31 - 1))
+    except (OSError, AttributeError):
+        return False
 
 
 def _timed(run, steps: int) -> tuple[float, float]:
@@ -459,6 +477,7 @@ def kernels_side_by_side(
 
     n_cpu = os.cpu_count() or 1
     chunk_s = chunk_ms * 1e-3
+    kept = keep_freed_memory()
     lib = build_cpp(tempfile.mkdtemp(prefix="railwind-cpp-"))
     scalar = ScalarRun()
     cpp = CppRun(lib) if lib is not None else None
@@ -509,6 +528,7 @@ def kernels_side_by_side(
         rounds=rounds,
         size_rounds=size_rounds,
         chunk_ms=chunk_ms,
+        kept=kept,
     )
 
 
@@ -519,7 +539,8 @@ def report_kernels(k: dict) -> dict:
     print(
         f"kernels side by side: {k['rounds']} rounds of interleaved ~{k['chunk_ms']:g} ms chunks "
         "(rotating order), recording state, wheels and loads every step; CPU time of the calling "
-        "thread, medians over rounds and median [quartiles] of the per-round ratios:"
+        "thread, medians over rounds and median [quartiles] of the per-round ratios; freed memory "
+        f"kept in the heap: {k['kept']}:"
     )
     print(f"  scalar numba kernel      : {med['scalar']:6.3f} µs per RK4 step")
     out = {}
