@@ -117,6 +117,22 @@ def test_cma_beats_random_on_the_toy_at_equal_budget():
     assert np.mean(best["cma"]) > np.mean(best["random"]) + 0.1
 
 
+@pytest.mark.parametrize("optimizer", ["cma", "random", "grid"])
+def test_batched_search_has_the_one_by_one_history(optimizer):
+    # batched=True hands f whole generations / batches; the points and values must not change
+    space = GustSpace()
+    f = _toy(space, 50.0)
+    one = maximize(f, space.dim, optimizer, 21, seed=3, default=space.default_point())
+
+    def f_many(xs):
+        return [f(x) for x in xs]
+
+    many = maximize(f_many, space.dim, optimizer, 21, seed=3, default=space.default_point(), batched=True)
+    assert len(one) == len(many) == 21
+    for (xa, va), (xb, vb) in zip(one, many, strict=True):
+        assert np.array_equal(xa, xb) and va == vb
+
+
 def test_optimizers_are_deterministic():
     space = GustSpace()
     f = _toy(space, 50.0)
@@ -233,6 +249,32 @@ def test_printed_gust_reproduces_through_railwind_simulate(tmp_path, compiled):
         assert s[k] == w[k]  # bit for bit, so to every printed digit
     wind = pd.read_csv(tmp_path / "worst_wind.csv")
     assert wind["gust_ms"].max() == pytest.approx(w["gusts"][0]["amplitude_ms"], rel=0.02)
+
+
+def test_batched_evaluations_give_evaluate_gusts_bits(compiled):
+    # BatchSimulator lanes against one railwind.simulate per gust set: the same records, bit for
+    # bit, over more than one kernel call, with the no-gust run, two gusts, another turbulence
+    # realisation and a gust strong enough to end its run early (a lane that stops)
+    from railwind.analysis.stress import evaluate_gusts
+    from railwind.analysis.stress.batch import BATCH_LANES, evaluate_gusts_many
+
+    space = GustSpace(n_gusts=2, position_range_m=(0.0, 30.0))
+    rng = np.random.default_rng(5)
+    sets = [space.decode(x, 100 / 3.6)[0] for x in rng.uniform(size=(BATCH_LANES + 1, space.dim))]
+    sets[0] = ()
+    sets[1] = (Gust(5.0, 45.0, 0.5, 2.0),)
+    ks = [0] * len(sets)
+    ks[2] = 1
+    for limit_set in ("paper", "en14363"):
+        many = evaluate_gusts_many(SHORT, 2, sets, turbulence_indices=ks, limit_set=limit_set)
+        one = [
+            evaluate_gusts(SHORT, 2, g, turbulence_index=k, limit_set=limit_set)
+            for g, k in zip(sets, ks, strict=True)
+        ]
+        assert many == one
+    assert one[1]["outcome"] in ("derailed", "overturned") and one[1]["index"] >= 1.0
+    with pytest.raises(ParameterError, match="turbulence_indices"):
+        evaluate_gusts_many(SHORT, 2, sets, turbulence_indices=[0])
 
 
 def test_differential_margin_is_consistent(compiled):

@@ -19,7 +19,15 @@ from typing import Any
 from railwind.analysis.stress.gusts import Gust, gust_wind_series
 from railwind.errors import ParameterError, check_choice
 
-__all__ = ["DEFAULT_OPTIONS", "FAILED_INDEX", "evaluate_gusts", "resolve_options", "run_gusts", "worst_index"]
+__all__ = [
+    "DEFAULT_OPTIONS",
+    "FAILED_INDEX",
+    "evaluate_gusts",
+    "resolve_options",
+    "result_record",
+    "run_gusts",
+    "worst_index",
+]
 
 #: The default stress scenario (docs/stress.md): the paper's curve (R = 6250 m, cant 0.0873 rad,
 #: simulate's defaults) at 100 km/h, a turbulent 7 m/s mean wind at 90 deg, low irregularities,
@@ -121,9 +129,13 @@ def evaluate_gusts(
     limit_set: str = "paper",
 ) -> dict[str, Any]:
     """Worst index and headline maxima of one gusted run (JSON-serialisable)."""
-    r = run_gusts(options, seed, gusts, turbulence_index=turbulence_index)
-    s = r.summary
-    out = {"index": worst_index(r, limit_set), "outcome": s["outcome"]}
+    return result_record(run_gusts(options, seed, gusts, turbulence_index=turbulence_index), limit_set)
+
+
+def result_record(result, limit_set: str = "paper") -> dict[str, Any]:
+    """A run's worst index, outcome and headline maxima (JSON-serialisable)."""
+    s = result.summary
+    out = {"index": worst_index(result, limit_set), "outcome": s["outcome"]}
     for k in _HEADLINE:
         v = s.get(k)
         out[k] = None if v is None or not math.isfinite(v) else float(v)

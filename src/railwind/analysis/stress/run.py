@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from railwind.analysis.stress.batch import evaluate_gusts_many
 from railwind.analysis.stress.gusts import Gust, GustBudget, GustSpace
 from railwind.analysis.stress.objective import evaluate_gusts, option, resolve_options
 from railwind.analysis.stress.search import OPTIMIZERS, maximize
@@ -77,18 +78,22 @@ def run_task(item: tuple[str, dict[str, Any]]) -> dict[str, Any]:
         v = float(option(opts, "speed_kmh")) / 3.6
         runs: list[dict[str, Any]] = []
 
-        def f(x: np.ndarray) -> float:
-            gusts, k = space.decode(x, v)
-            r = evaluate_gusts(opts, seed, gusts, turbulence_index=k, limit_set=ls)
-            runs.append(
-                {
-                    "x": [float(a) for a in x],
-                    "turbulence_index": k,
-                    "gusts": [g.to_dict() for g in gusts],
-                    **r,
-                }
+        def f(xs: np.ndarray) -> list[float]:
+            # one batched kernel call per generation / batch (evaluate_gusts' bits per point)
+            decoded = [space.decode(x, v) for x in xs]
+            recs = evaluate_gusts_many(
+                opts, seed, [g for g, _ in decoded], turbulence_indices=[k for _, k in decoded], limit_set=ls
             )
-            return r["index"]
+            for x, (gusts, k), r in zip(xs, decoded, recs, strict=True):
+                runs.append(
+                    {
+                        "x": [float(a) for a in x],
+                        "turbulence_index": k,
+                        "gusts": [g.to_dict() for g in gusts],
+                        **r,
+                    }
+                )
+            return [r["index"] for r in recs]
 
         maximize(
             f,
@@ -98,6 +103,7 @@ def run_task(item: tuple[str, dict[str, Any]]) -> dict[str, Any]:
             _opt_seed(seed, task["optimizer"]),
             default=space.default_point(),
             position_axes=[5 * i for i in range(space.n_gusts)],
+            batched=True,
         )
         rec = {"history": runs}
     return {

@@ -55,6 +55,7 @@ def maximize(
     default: Sequence[float] | None = None,
     position_axes: Sequence[int] = (0,),
     popsize: int | None = None,
+    batched: bool = False,
 ) -> list[tuple[np.ndarray, float]]:
     """Evaluate ``f`` at most ``evaluations`` times, as ``optimizer`` chooses.
 
@@ -75,6 +76,10 @@ def maximize(
         Coordinates the grid spans.
     popsize : int, optional
         CMA-ES population (default ``4 + floor(3 ln dim)``).
+    batched : bool
+        ``f`` takes an array of points ``(k, dim)`` and returns their k values: it is called
+        once per CMA-ES generation and once for all the points of random search or the grid.
+        The points, their order and so the history are the same as with ``batched=False``.
 
     Returns
     -------
@@ -87,18 +92,22 @@ def maximize(
         raise ParameterError(f"seed={seed!r} must be a non-negative integer")
     history: list[tuple[np.ndarray, float]] = []
 
-    def ev(x) -> None:
-        x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
-        history.append((x, float(f(x))))
+    def ev(points) -> None:
+        # a batch of points: f sees them all at once (batched) or one by one, in order
+        xs = [np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0) for x in points]
+        if not xs:
+            return
+        values = list(f(np.stack(xs))) if batched else [f(x) for x in xs]
+        if len(values) != len(xs):
+            raise ParameterError(f"f returned {len(values)} values for {len(xs)} points")
+        history.extend((x, float(v)) for x, v in zip(xs, values, strict=True))
 
     if optimizer == "random":
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
-        for x in rng.uniform(0.0, 1.0, size=(n, dim)):
-            ev(x)
+        ev(rng.uniform(0.0, 1.0, size=(n, dim)))
     elif optimizer == "grid":
         d = np.full(dim, 0.5) if default is None else np.asarray(default, dtype=np.float64)
-        for x in grid_points(n, d, position_axes):
-            ev(x)
+        ev(grid_points(n, d, position_axes))
     else:
         _cma(ev, history, dim, n, seed, popsize)
     return history
@@ -124,7 +133,6 @@ def _cma(ev, history, dim: int, n: int, seed: int, popsize: int | None) -> None:
         xs = es.ask()
         take = xs[: n - len(history)]
         start = len(history)
-        for x in take:
-            ev(x)
+        ev(take)
         if len(take) == len(xs):
             es.tell(xs, [-fx for _, fx in history[start:]])  # cma minimises
