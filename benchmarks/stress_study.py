@@ -24,8 +24,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--evaluations", type=int, default=64)
+    from railwind.analysis.stress.run import DEFAULT_EVALUATIONS
+
+    ap.add_argument("--seeds", type=int, default=20, help="how many seeds")
+    ap.add_argument("--seed-start", type=int, default=0, help="the first seed (calibration pilots: 100)")
+    ap.add_argument("--evaluations", type=int, default=DEFAULT_EVALUATIONS)
+    ap.add_argument("--optimizers", default="cma,random,grid")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "stress_study")
     ap.add_argument("--docs", type=Path, default=ROOT / "docs" / "stress")
@@ -35,9 +39,9 @@ def main() -> None:
 
     t0 = time.perf_counter()
     res = run_stress(
-        optimizers=("cma", "random", "grid"),
+        optimizers=tuple(args.optimizers.split(",")),
         evaluations=args.evaluations,
-        seeds=range(args.seeds),
+        seeds=range(args.seed_start, args.seed_start + args.seeds),
         out=args.out,
         workers=args.workers,
         record=True,

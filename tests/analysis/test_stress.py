@@ -159,6 +159,8 @@ def test_unknown_optimizer_and_option_are_errors(tmp_path):
         run_stress(SHORT, evaluations=0, out=tmp_path)
     with pytest.raises(ParameterError, match=r"run option 'seed' is set by the stress analysis"):
         run_stress({"seed": 3}, out=tmp_path)
+    with pytest.raises(ParameterError, match=r"turbulence_seeds=2 .* turbulence=False"):
+        run_stress(SHORT, space=GustSpace(turbulence_seeds=2), out=tmp_path)
     with pytest.raises(ParameterError, match=r"unknown key 'amplitude'.*'amplitude_ms'"):
         Gust.from_spec("position_m=1,amplitude=2,rise_s=1,duration_s=2")
     assert not (tmp_path / "cases").exists()  # nothing ran
@@ -169,6 +171,22 @@ def test_cli_bad_budget_exits_2(tmp_path):
     assert p.returncode == 2 and "budget peak_ms=0.0 must be a finite number > 0" in p.stderr
     p = run_cli("stress", "--optimizer", "cma,bogus", "--out", str(tmp_path / "x"), "--no-progress")
     assert p.returncode == 2 and "optimizer='bogus' is not allowed" in p.stderr
+
+
+def test_cli_defaults_are_the_default_scenario():
+    # one source of truth: railwind stress's flags default to GustSpace() and DEFAULT_EVALUATIONS
+    from railwind.analysis.stress.run import DEFAULT_EVALUATIONS
+    from railwind.analysis.stress_cli import _stress_parameters
+
+    d = {p.name: p.default for p in _stress_parameters()}
+    space = GustSpace()
+    assert d["evaluations"] == DEFAULT_EVALUATIONS
+    assert (d["n_gusts"], d["peak_ms"], d["integral_m"], d["turbulence_seeds"]) == (
+        space.n_gusts,
+        space.budget.peak_ms,
+        space.budget.integral_m,
+        space.turbulence_seeds,
+    )
 
 
 # --- kill, resume, CLI, reproduction -------------------------------------------------------

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import railwind  # noqa: F401  (registers the environments)
+from railwind.analysis.stress import GustSpace
 from railwind.envs.adversarial_wind_v1 import AdversarialWindV1Env, _GustedWind
 from railwind.errors import ParameterError
 
@@ -66,11 +67,33 @@ def test_no_gust_is_the_baseline_and_reward_is_its_terms(env):
     env.reset(seed=3)
     _, r, _, _, info = env.step(np.array([0.0, 1.0, -0.6, 0.0, 0.0], dtype=np.float32))
     assert r == info["reward_worst_index"] - info["reward_baseline"]
-    assert r > 0.05  # a 10 m/s gust on a 7 m/s mean wind raises the worst index
-    assert info["gusts"][0]["amplitude_ms"] == pytest.approx(10.0)
+    assert r > 0.05  # a full-budget (10.8 m/s) gust on a 7 m/s mean wind raises the worst index
+    assert info["gusts"][0]["amplitude_ms"] == pytest.approx(GustSpace().budget.peak_ms)
 
 
-def test_same_seed_same_episode_and_preview_shows_the_turbulence(env):
+def test_defaults_are_the_stress_scenario():
+    # one source of truth: the gust space and the wind of railwind.analysis.stress
+    from railwind.analysis.stress import DEFAULT_OPTIONS
+    from railwind.envs.adversarial_wind_v1 import DEFAULT_TRAIN_CONFIG, FIELDS
+
+    space = GustSpace()
+    assert FIELDS["n_gusts"].default == space.n_gusts
+    assert (FIELDS["gust_peak_ms"].default, FIELDS["gust_integral_m"].default) == (
+        space.budget.peak_ms,
+        space.budget.integral_m,
+    )
+    for k in ("duration_range_s", "rise_fraction_range", "direction_range_deg"):
+        assert tuple(FIELDS[k].default) == getattr(space, k)
+    assert FIELDS["train_speed_kmh"].default == DEFAULT_OPTIONS["speed_kmh"]
+    assert DEFAULT_TRAIN_CONFIG["wind_speed_ms"] == DEFAULT_OPTIONS["wind_speed_ms"]
+    assert DEFAULT_TRAIN_CONFIG["wind_direction_deg"] == DEFAULT_OPTIONS["wind_angle_deg"]
+    assert DEFAULT_TRAIN_CONFIG["turbulence"] == DEFAULT_OPTIONS["turbulence"]
+
+
+def test_same_seed_same_episode_and_preview_shows_the_turbulence():
+    # the default scenario is steady (the stress scenario's); with turbulence the preview shows it
+    cfg = {**SHORT, "speed_advisory": {**SHORT["speed_advisory"], "turbulence": True}}
+    env = gym.make("railwind/AdversarialWind-v1", config=cfg).unwrapped
     a = np.array([0.3, 0.8, -0.2, 0.1, 0.5], dtype=np.float32)
     obs0, _ = env.reset(seed=11)
     r0 = env.step(a)[1]
@@ -89,7 +112,8 @@ def test_gust_peak_meets_the_train_at_its_position(env):
     w = _GustedWind(inner._wind, inner, g, [150.0])
     w._update_peaks(0.0)
     assert w.t_peaks[0] == pytest.approx(150.0 / (100.0 / 3.6), rel=1e-12)
-    assert g[0].position_m == pytest.approx(40.0) and math.isclose(g[0].amplitude_ms, 10.0)
+    assert g[0].position_m == pytest.approx(40.0)
+    assert math.isclose(g[0].amplitude_ms, GustSpace().budget.peak_ms)  # D = 2 s: the peak binds
 
 
 def test_bad_input(env):

@@ -20,15 +20,22 @@ from railwind.analysis.cli import _fail, _guard
 
 
 def _stress_parameters() -> list[inspect.Parameter]:
-    from railwind.analysis.stress.gusts import GustBudget
+    # the defaults are the default stress scenario's: GustSpace() and DEFAULT_EVALUATIONS
+    from railwind.analysis.stress.gusts import GustSpace
+    from railwind.analysis.stress.run import DEFAULT_EVALUATIONS
 
-    b = GustBudget()
+    space = GustSpace()
+    b = space.budget
     spec: list[tuple[str, Any, Any]] = [
         ("optimizer", Annotated[str, typer.Option(help="cma | random | grid, or a comma list.")], "cma"),
-        ("evaluations", Annotated[int, typer.Option(help="Simulations per seed and optimiser.")], 64),
+        (
+            "evaluations",
+            Annotated[int, typer.Option(help="Simulations per seed and optimiser.")],
+            DEFAULT_EVALUATIONS,
+        ),
         ("seeds", Annotated[str, typer.Option(help="Seeds: 0,1,2 or 0:19.")], "0"),
         ("out", Annotated[Path, typer.Option(help="Output folder (resumable).")], Path("out/stress")),
-        ("n_gusts", Annotated[int, typer.Option(help="Gusts per run: 1 or 2.")], 1),
+        ("n_gusts", Annotated[int, typer.Option(help="Gusts per run: 1 or 2.")], space.n_gusts),
         ("peak_ms", Annotated[float, typer.Option(help="Budget: largest gust speed [m/s].")], b.peak_ms),
         (
             "integral_m",
@@ -43,7 +50,7 @@ def _stress_parameters() -> list[inspect.Parameter]:
                     help="1: each seed's own turbulence; K > 1: search K turbulence realisations too."
                 ),
             ],
-            1,
+            space.turbulence_seeds,
         ),
         (
             "limit_set",

@@ -22,6 +22,7 @@ import numpy as np
 from gymnasium import spaces
 
 from railwind.analysis.stress.gusts import GustBudget, GustSpace, hat
+from railwind.analysis.stress.objective import DEFAULT_OPTIONS as _STRESS
 from railwind.envs.adversarial_wind import ConstantSpeedPolicy, LineSpeedPolicy, as_policy
 from railwind.envs.config import Field, choice, integer, number, resolve_config
 from railwind.envs.speed_advisory import SpeedAdvisoryEnv
@@ -33,8 +34,10 @@ __all__ = ["AdversarialWindV1Env", "V1_REWARD_TERMS", "route_features", "DEFAULT
 #: Named reward terms; the reward is their sum (``reward_worst_index - reward_baseline``).
 V1_REWARD_TERMS: tuple[str, ...] = ("reward_worst_index", "reward_baseline")
 FEATURES_V1: tuple[str, ...] = ("start", "transition", "curve")
-#: The train's default scenario: 100 m tangent, 100 m clothoid, 300 m of the paper's curve, a
-#: steady-mean 7 m/s turbulent wind across the track (towards the outer rail), no random gusts.
+#: The train's default scenario: 100 m tangent, 100 m clothoid, 300 m of the paper's curve, the
+#: stress scenario's mean wind across the track (towards the outer rail) with its turbulence
+#: setting (railwind.analysis.stress.DEFAULT_OPTIONS: speed, angle, turbulence; one source of
+#: truth: steady by default, ``speed_advisory={"turbulence": True}`` adds it), no random gusts.
 DEFAULT_TRAIN_CONFIG: dict[str, Any] = {
     "route": {
         "name": "v1_section",
@@ -53,9 +56,10 @@ DEFAULT_TRAIN_CONFIG: dict[str, Any] = {
     },
     "control_dt_s": 0.5,
     "time_limit_s": 60.0,
-    "wind_speed_ms": 7.0,
-    "wind_direction_deg": 90.0,
+    "wind_speed_ms": _STRESS["wind_speed_ms"],
+    "wind_direction_deg": _STRESS["wind_angle_deg"],
     "wind_direction_frame": "track",
+    "turbulence": _STRESS["turbulence"],
     "gust_rate_per_min": 0.0,
     "irregularities": "low",
     "anemometer_noise_ms": 0.0,
@@ -76,19 +80,30 @@ def _pair(low: float, high: float, unit: str):
     return check
 
 
+#: The default gust space of the stress analysis (railwind.analysis.stress.GustSpace): its gust
+#: count, budget and shape ranges are v1's defaults too (one source of truth, docs/stress.md);
+#: only the positions differ, since they refer to a route feature.
+_SPACE = GustSpace()
+
 FIELDS: dict[str, Field] = {
     "speed_advisory": Field({}, lambda k, v: dict(v), "train env config, over DEFAULT_TRAIN_CONFIG"),
     "train_policy": Field("constant_speed", choice("constant_speed", "line_speed"), "built-in train rule"),
-    "train_speed_kmh": Field(100.0, number(3.6, 400.0, unit="km/h"), "constant_speed's speed (and start)"),
+    "train_speed_kmh": Field(
+        _STRESS["speed_kmh"], number(3.6, 400.0, unit="km/h"), "constant_speed's speed (and start)"
+    ),
     "line_speed_fraction": Field(1.0, number(0.1, 1.5), "line_speed's target: this x the limit"),
-    "n_gusts": Field(1, integer(1, 2), "gusts per episode"),
-    "gust_peak_ms": Field(10.0, number(0.0, 60.0, low_inclusive=False, unit="m/s"), "budget: peak"),
-    "gust_integral_m": Field(30.0, number(0.0, 1e4, low_inclusive=False, unit="m"), "budget: integral"),
+    "n_gusts": Field(_SPACE.n_gusts, integer(1, 2), "gusts per episode"),
+    "gust_peak_ms": Field(
+        _SPACE.budget.peak_ms, number(0.0, 60.0, low_inclusive=False, unit="m/s"), "budget: peak"
+    ),
+    "gust_integral_m": Field(
+        _SPACE.budget.integral_m, number(0.0, 1e4, low_inclusive=False, unit="m"), "budget: integral"
+    ),
     "gust_feature": Field("transition", choice(*FEATURES_V1), "route feature of the positions"),
     "position_range_m": Field((0.0, 300.0), _pair(-1e4, 1e4, "m"), "gust positions after the feature"),
-    "duration_range_s": Field((1.0, 6.0), _pair(0.01, 600.0, "s"), "gust durations D"),
-    "rise_fraction_range": Field((0.1, 0.9), _pair(0.01, 0.99, ""), "tau_r / D"),
-    "direction_range_deg": Field((-45.0, 45.0), _pair(-90.0, 90.0, "deg"), "direction offsets"),
+    "duration_range_s": Field(_SPACE.duration_range_s, _pair(0.01, 600.0, "s"), "gust durations D"),
+    "rise_fraction_range": Field(_SPACE.rise_fraction_range, _pair(0.01, 0.99, ""), "tau_r / D"),
+    "direction_range_deg": Field(_SPACE.direction_range_deg, _pair(-90.0, 90.0, "deg"), "direction offsets"),
     "baseline_cache": Field(512, integer(0, 10**6), "no-gust results kept per seed"),
 }
 

@@ -179,8 +179,9 @@ class GustBudget:
         Largest integral of the sum over time, ``sum_i A_i D_i`` [m], > 0.
     """
 
-    peak_ms: float = 10.0
-    integral_m: float = 30.0
+    # the default budget (docs/stress.md, "Calibration"): D = 3 s at full peak uses the integral
+    peak_ms: float = 10.8
+    integral_m: float = 32.4
 
     def __post_init__(self) -> None:
         for name, unit in (("peak_ms", "m/s"), ("integral_m", "m")):
@@ -256,7 +257,9 @@ class GustSpace:
     position_range_m: tuple[float, float] = (0.0, 150.0)
     duration_range_s: tuple[float, float] = (1.0, 6.0)
     rise_fraction_range: tuple[float, float] = (0.1, 0.9)
-    direction_range_deg: tuple[float, float] = (-45.0, 45.0)
+    # the whole windward half-plane: at a 90 deg mean wind an offset d only scales the cross-track
+    # component by cos d, so the search must learn to turn the gust across the track
+    direction_range_deg: tuple[float, float] = (-90.0, 90.0)
     turbulence_seeds: int = 1
 
     def __post_init__(self) -> None:

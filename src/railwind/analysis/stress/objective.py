@@ -30,12 +30,16 @@ __all__ = [
 ]
 
 #: The default stress scenario (docs/stress.md): the paper's curve (R = 6250 m, cant 0.0873 rad,
-#: simulate's defaults) at 100 km/h, a turbulent 7 m/s mean wind at 90 deg, low irregularities,
+#: simulate's defaults) at 100 km/h, a steady 7 m/s mean wind at 90 deg, low irregularities,
 #: a 250 m statistics window (long enough for a gust within 150 m of its opening to decay).
+#: No stochastic turbulence: as in EN 14067-6, the Chinese-hat gust stands for the turbulence
+#: peak; with the seed's turbulence on, whether 0.8 is within reach at all is decided by the seed
+#: rather than the search on about a fifth of the seeds (docs/stress.md, "Calibration").
 DEFAULT_OPTIONS: dict[str, Any] = {
     "speed_kmh": 100.0,
     "wind_speed_ms": 7.0,
     "wind_angle_deg": 90.0,
+    "turbulence": False,
     "eval_length_m": 250.0,
 }
 FAILED_INDEX = 1.0

@@ -28,10 +28,13 @@ from railwind.analysis.stress.objective import evaluate_gusts, option, resolve_o
 from railwind.analysis.stress.search import OPTIMIZERS, maximize
 from railwind.errors import ParameterError, check_choice
 
-__all__ = ["StressResult", "run_stress", "space_from_dict", "task_key"]
+__all__ = ["DEFAULT_EVALUATIONS", "StressResult", "run_stress", "space_from_dict", "task_key"]
 
 STORE_SCHEMA = 1
 LIMIT_INDEX = 0.8  # the index value at which a criterion reaches its limit
+#: Simulations per seed and optimiser of the default stress scenario (docs/stress.md: with
+#: :data:`~railwind.analysis.stress.DEFAULT_OPTIONS` and ``GustSpace()`` the calibrated default).
+DEFAULT_EVALUATIONS = 64
 
 
 def space_from_dict(d: Mapping[str, Any]) -> GustSpace:
@@ -184,6 +187,11 @@ def make_tasks(
         raise ParameterError(f"space={space!r} must be a GustSpace")
     check_choice("limit_set", limit_set, tuple(criteria.LIMIT_SETS))
     opts = resolve_options(options)
+    if space.turbulence_seeds > 1 and not option(opts, "turbulence"):
+        raise ParameterError(
+            f"turbulence_seeds={space.turbulence_seeds} searches turbulence realisations, but the run "
+            "has turbulence=False (the default stress scenario): set turbulence=True"
+        )
     base = {"options": opts, "limit_set": limit_set}
     tasks = []
     for s in _check_seeds(seeds):
@@ -225,7 +233,7 @@ def run_stress(
     options: Mapping[str, Any] | None = None,
     *,
     optimizers: Sequence[str] | str = ("cma",),
-    evaluations: int = 64,
+    evaluations: int = DEFAULT_EVALUATIONS,
     seeds: Sequence[int] | int = (0,),
     space: GustSpace | None = None,
     limit_set: str = "paper",
