@@ -5,7 +5,8 @@
         --evaluations 32 --out agents/results/stress_adversary
 
 The train is the env's default (constant 100 km/h on a 500 m section with the paper's curve,
-7 m/s turbulent cross-wind); each adversary plans one Chinese-hat gust within 10 m/s / 30 m.
+the default stress scenario's steady 7 m/s cross-wind); each adversary plans one Chinese-hat
+gust within the default budget (10.8 m/s / 32.4 m; railwind.analysis.stress.GustSpace()).
 On held-out seeds (``reset(seed=200000 + i)``), the RL adversary acts once, deterministically,
 from what it sees (train state, turbulence ahead); CMA-ES and random search get ``evaluations``
 episodes of the same seed each (they search per seed, the agent must generalise); the table is

@@ -1,7 +1,7 @@
 """Differential stress example: the gust that breaks the empty wagon but not the loaded one.
 
 Same seed (rails and turbulence), same speed (the default stress scenario: 100 km/h on the
-paper's curve, 7 m/s turbulent cross-wind), one Chinese-hat gust within the default budget;
+paper's curve, steady 7 m/s cross-wind), one Chinese-hat gust within the default budget;
 A = the empty ``appendix2`` wagon, B = the ``loaded`` preset. Writes ``docs/stress/differential/``:
 ``differential.json`` (the gust, both indices and baselines, the two ``railwind simulate``
 commands, every evaluation) and, with ``--record``, ``a.rrd`` and ``b.rrd``::
