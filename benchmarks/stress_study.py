@@ -1,13 +1,13 @@
 """The default stress scenario on 20 paired seeds: CMA-ES against random search and the grid.
 
 Runs ``railwind.analysis.stress.run_stress`` with its defaults (docs/stress.md: the paper's curve
-at 100 km/h, 7 m/s turbulent mean wind at 90 deg, one gust within 10 m/s peak / 30 m integral,
-64 simulations per seed and optimiser) and copies the small results to ``docs/stress/``:
+at 100 km/h, a steady 7 m/s mean wind at 90 deg, one gust within 10.8 m/s peak / 32.4 m
+integral, 64 simulations per seed and optimiser) and copies the small results to ``docs/stress/``:
 ``stress_table.csv``, ``stress_runs.csv``, ``stress_summary.json``, ``worst_gust.json``,
 ``worst_wind.csv``, ``stress_convergence.png`` and ``study.json`` (command, wall time, the
 claims checked). The store (``--out``, default ``out/stress_study``) makes it resumable::
 
-    python benchmarks/stress_study.py --workers 2          # ~35 min on 2 busy cores
+    python benchmarks/stress_study.py --workers 2          # ~15 min on 2 busy cores (load 9-13)
 """
 
 from __future__ import annotations
