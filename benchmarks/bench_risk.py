@@ -6,7 +6,7 @@ creep, turbulence, both directions, 1000 m per sample, the figure), so imports, 
 kernel, the criteria, the store and the tables all count. The paths, interleaved in every repeat:
 
 * ``batched``: this tree's default (cases of one length stepped together by the batched kernel,
-  ``--batch-size 16``, on the local process pool);
+  ``--batch-size 32``, on the local process pool);
 * ``per-case``: this tree with ``--batch-size 1`` (one case per task through the scalar kernel);
 * ``baseline`` (with ``--baseline-src``): another source tree, e.g. an export of the main branch
   before the batched runner (``git archive <commit> | tar -x -C /tmp/main``), run as it is.
@@ -80,7 +80,7 @@ def main() -> None:
     )
     ap.add_argument("--paths", default=None, help="paths to time (default all), e.g. batched,baseline")
     ap.add_argument("--baseline-src", default=None, help="src folder of the code to compare with")
-    ap.add_argument("--batch-size", type=int, default=16)
+    ap.add_argument("--batch-size", type=int, default=32)
     ap.add_argument("--keep", default=None, help="keep the output folders here")
     ap.add_argument("--json", action="store_true", help="print a JSON object last")
     args = ap.parse_args()

@@ -28,16 +28,29 @@ MIXED = [
     Case(80, 120, 15.0, "high", "paper", 4, **SHORT),
     Case(160, 90, 0.0, "none", "nonlinear", 5, **SHORT),  # calm: a two-sample wind record
     Case(120, 75, 30.0, "low", "nonlinear", 7, **SHORT),  # overturns
-    # another length (its own group, below MIN_LANES: the scalar kernel) and a gust profile
+]
+#: Another length (its own group, below min_lanes(): the scalar kernel) and a gust profile.
+OTHERS = [
     Case(120, 90, 10.0, "low", "nonlinear", 8, eval_length_m=40.0),
     Case(120, 90, 12.0, "none", "nonlinear", 9, wind_profile="gust", eval_length_m=40.0),
 ]
 
 
+@pytest.fixture
+def few_lanes(monkeypatch):
+    """Batch groups from 5 cases on (the real threshold, min_lanes(), is half a 32-lane block):
+    small tests of the batched path."""
+    monkeypatch.setattr(batch_mod, "min_lanes", lambda: 5)
+
+
 def test_batched_records_equal_per_case_records(compiled):
-    got = run_batch(MIXED, threads=2)
+    # enough runs of one length for a batched kernel call at the real threshold
+    n_same = batch_mod.min_lanes()
+    same = MIXED + [MIXED[k % 6].replace(seed=100 + k) for k in range(n_same - len(MIXED))]
+    cases = same + OTHERS
+    got = run_batch(cases, threads=2)
     outcomes = set()
-    for case, rec in zip(MIXED, got, strict=True):
+    for case, rec in zip(cases, got, strict=True):
         ref = run_case(case)
         assert rec["key"] == ref["key"] == case.key()
         assert rec["columns"] == ref["columns"]
@@ -45,12 +58,12 @@ def test_batched_records_equal_per_case_records(compiled):
         assert rec["case"] == ref["case"]
         outcomes.add(rec["row"]["outcome"])
     assert {"overturned", "completed"} <= outcomes
-    # the six runs of one length shared one kernel call (meta "batch"); the others ran on their own
-    assert [r["meta"].get("batch") for r in got] == [6] * 6 + [None, None]
+    # the runs of one length shared one kernel call (meta "batch"); the others ran on their own
+    assert [r["meta"].get("batch") for r in got] == [len(same)] * len(same) + [None, None]
 
 
-def test_run_cases_batched_keeps_order_and_reports_each_batch(compiled):
-    cases = [MIXED[0].replace(seed=s) for s in range(6)] + [MIXED[6]]
+def test_run_cases_batched_keeps_order_and_reports_each_batch(compiled, few_lanes):
+    cases = [MIXED[0].replace(seed=s) for s in range(6)] + [OTHERS[0]]
     seen = []
     got = run_cases_batched(cases, threads=1, batch_size=6, on_records=seen.append)
     assert [r["key"] for r in got] == [c.key() for c in cases]
@@ -59,12 +72,16 @@ def test_run_cases_batched_keeps_order_and_reports_each_batch(compiled):
         run_cases_batched(cases, threads=0)
 
 
-def test_plan_batches_groups_by_length_and_fills_blocks():
+def test_plan_batches_groups_by_length_and_fills_blocks(monkeypatch):
+    from railwind.physics import batched
+
+    monkeypatch.setattr(batched, "W", 8)  # the plan in blocks of 8 lanes, groups from 5 cases
+    monkeypatch.setattr(batch_mod, "min_lanes", lambda: 5)
     a = [Case(120, 90, 10.0, "low", "nonlinear", s, eval_length_m=40.0) for s in range(20)]
     b = [Case(100, 90, 10.0, "low", "nonlinear", s, eval_length_m=40.0) for s in range(3)]
     plan = plan_batches(a + b, 16, workers=2)
     # 20 cases of one length on 2 workers: whole blocks of 8 lanes each; what is left (4) and
-    # the 3 of another length are fewer than MIN_LANES: one by one
+    # the 3 of another length are fewer than min_lanes(): one by one
     assert [len(p) for p in plan] == [8, 8] + [1] * 7
     assert [len(p) for p in plan_batches(a, 16, workers=1)] == [16, 1, 1, 1, 1]
     assert [len(p) for p in plan_batches(a, 10, workers=1)] == [10, 10]
@@ -79,7 +96,7 @@ def test_plan_batches_groups_by_length_and_fills_blocks():
             plan_batches(a, bad)
 
 
-def test_interrupted_batched_risk_resumes_to_the_per_case_table(tmp_path, monkeypatch, compiled):
+def test_interrupted_batched_risk_resumes_to_the_per_case_table(tmp_path, monkeypatch, compiled, few_lanes):
     cfg = RiskConfig(speed_kmh=120.0, wind_speed_ms=12.0, eval_length_m=40.0, n_samples=6)
     with make_engine(1) as eng:
         ref = run_risk(cfg, tmp_path / "ref", engine=eng, progress=False, plots=False, batch_size=1)
@@ -101,7 +118,7 @@ def test_interrupted_batched_risk_resumes_to_the_per_case_table(tmp_path, monkey
     assert res.samples.equals(ref.samples) and res.estimates.equals(ref.estimates)
 
 
-def test_sweep_batched_equals_per_case(tmp_path, compiled):
+def test_sweep_batched_equals_per_case(tmp_path, compiled, few_lanes):
     grid = SweepGrid(
         speeds_kmh=(120.0,),
         angles_deg=(0.0, 60.0, 90.0),

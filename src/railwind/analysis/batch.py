@@ -13,7 +13,7 @@ Batching pays only for runs of the same length (a lane runs every step of its ca
 batches that fill the kernel's blocks of :data:`~railwind.physics.batched.W` lanes (a short block
 is padded and costs as much as a full one): :func:`plan_batches` groups the cases by
 :func:`batch_key` (the fields that fix the step, the length and the aerodynamic table) and sends
-groups smaller than :data:`MIN_LANES` down the per-case path. The analyzer's engines run one
+groups smaller than :func:`min_lanes` down the per-case path. The analyzer's engines run one
 batch per task (one thread each; the processes are the parallelism, so the per-case setup and
 post-processing run in parallel too), and the driver stores each batch's records as the batch
 finishes.
@@ -30,14 +30,21 @@ from typing import Any
 from railwind.analysis.case import Case, case_record, prepare_case, run_case
 from railwind.errors import ParameterError
 
-#: Cases per batch (two blocks of the kernel's 8 lanes: the kernel's cost per lane is flat from
-#: one block up on one thread, and a batch's records, ~24 MB per 1000 m lane at 120 km/h, stay
-#: small).
-DEFAULT_BATCH_SIZE = 16
+#: Cases per batch: one block of the kernel's :data:`~railwind.physics.batched.W` = 32 lanes (a
+#: lane's cost is flat from one full block up on one thread; a batch's records, ~24 MB per
+#: 1000 m lane at 120 km/h, stay below 1 GB per worker).
+DEFAULT_BATCH_SIZE = 32
 
-#: Smaller groups run case by case: a block of 8 lanes costs about as much as 8 lanes whatever
-#: their number, and one batched lane costs 0.6-0.8 of a scalar run (measured, this machine).
-MIN_LANES = 5
+
+def min_lanes() -> int:
+    """Fewest cases of one length worth a batched kernel call: ``W // 2 + 1``; smaller groups run
+    case by case. A block of W lanes costs the same however many are used, about W / 2 scalar
+    runs (measured here: 1.0 us per vehicle-step at 32 lanes on one thread against 1.9 us for
+    the scalar kernel)."""
+    from railwind.physics.batched import W
+
+    return W // 2 + 1
+
 
 #: Case fields a lane may have of its own without changing the step, the number of steps or the
 #: aerodynamic table of the run (the mean wind speed only outside a gust, whose duration it sets).
@@ -82,7 +89,7 @@ def plan_batches(cases: Sequence[Case], batch_size: int, workers: int = 1) -> li
 
     A group is cut into batches of ``batch_size``, or, if it cannot give each of the ``workers``
     a full batch, of whole blocks of lanes spread over the workers. What is left of a group below
-    :data:`MIN_LANES` cases becomes batches of one (the per-case path). The order of the cases
+    :func:`min_lanes` cases becomes batches of one (the per-case path). The order of the cases
     within a group is kept, and the groups come in the order of their first case.
     """
     from railwind.physics.batched import W
@@ -92,13 +99,14 @@ def plan_batches(cases: Sequence[Case], batch_size: int, workers: int = 1) -> li
     for i, c in enumerate(cases):
         groups.setdefault(batch_key(c), []).append(i)
     out: list[list[int]] = []
+    least = min_lanes()
     for group in groups.values():
         n, size = len(group), batch_size
         if workers > 1 and n < workers * batch_size:
             size = min(batch_size, max(W, -(-n // workers) // W * W))
         for i in range(0, n, size):
             part = group[i : i + size]
-            out += [part] if len(part) >= MIN_LANES else [[j] for j in part]
+            out += [part] if len(part) >= least else [[j] for j in part]
     return out
 
 
@@ -115,7 +123,7 @@ def run_batch(
     ----------
     cases : sequence of Case
         Any cases; those whose runs share the step, the number of steps and the aerodynamic
-        table are stepped together (groups of fewer than :data:`MIN_LANES` one by one).
+        table are stepped together (groups of fewer than :func:`min_lanes` one by one).
     threads : int
         Threads of the batched kernel.
     rrd_paths : sequence of (path or None), optional
@@ -145,6 +153,7 @@ def run_batch(
             continue
         key = (run.sim.dt_s, run.n_steps, run.record_every, run.record_state, run.sim._aero_tab.tobytes())
         runs.setdefault(key, []).append((i, run, time.perf_counter() - t0, time.process_time() - c0))
+    least = min_lanes()
     for group in runs.values():
         t0, c0 = time.perf_counter(), time.process_time()
         chunks = _advance([run for _, run, _, _ in group], threads)
@@ -159,17 +168,17 @@ def run_batch(
                     started=started,
                     rrd_path=rrd_paths[i],
                     rrd_unsafe_only=rrd_unsafe_only,
-                    meta={"batch": len(group)} if len(group) >= MIN_LANES else None,
+                    meta={"batch": len(group)} if len(group) >= least else None,
                 )
     return records  # type: ignore[return-value]
 
 
 def _advance(runs: list[Any], threads: int) -> list[Any]:
     """The chunks of prepared runs of one step, length and table: one batched kernel call, or
-    one scalar call each for fewer than :data:`MIN_LANES`."""
+    one scalar call each for fewer than :func:`min_lanes`."""
     from railwind.physics.batched import BatchSimulator
 
-    if len(runs) < MIN_LANES:
+    if len(runs) < min_lanes():
         return [run.advance() for run in runs]
     first = runs[0]
     return BatchSimulator([run.sim for run in runs], threads=threads).advance(
