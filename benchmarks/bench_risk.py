@@ -94,9 +94,10 @@ def main() -> None:
         paths = {k: v for k, v in paths.items() if k in {"batched", *args.paths.split(",")}}
     root = Path(args.keep or tempfile.mkdtemp(prefix="bench_risk_"))
     load0 = os.getloadavg()
-    # warm the numba caches of each tree, the batched kernel too (6 cases of one length; not timed)
+    # warm the numba caches of each tree, the batched kernel too (32 cases of one length: at least
+    # min_lanes() of the batched runner; not timed)
     for name, (src, extra) in paths.items():
-        run_risk(src, 3, root / f"warm-{name}", [*extra, "--eval-length-m", "40", "--no-plots"])
+        run_risk(src, 16, root / f"warm-{name}", [*extra, "--eval-length-m", "40", "--no-plots"])
     times: dict[str, list[float]] = {k: [] for k in paths}
     cpu: dict[str, list[float]] = {k: [] for k in paths}
     identical = True
