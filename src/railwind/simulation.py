@@ -10,10 +10,11 @@ irregularity realisation at every speed.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -273,6 +274,10 @@ class PreparedRun:
     t_window_s : float
         Start of the statistics window [s].
     on_divergence : {"raise", "report"}
+    options : RunOptions
+        The run options as validated.
+    t_wind_s, duration_s : float
+        Start of the wind ramp and the run's duration [s].
     """
 
     sim: Simulator
@@ -285,6 +290,24 @@ class PreparedRun:
     config: dict
     t_window_s: float
     on_divergence: str
+    options: RunOptions
+    t_wind_s: float
+    duration_s: float
+
+    def with_wind_series(self, wind_series: Callable[[np.ndarray, float, float], np.ndarray]) -> PreparedRun:
+        """The same run on the same rails from the same start, under another wind series.
+
+        The copy shares the track and the parameters with this run and has its own state, events
+        and wind, so many copies can be stepped side by side in one batched-kernel call (the
+        stress search's gusts of one seed): each gives what :func:`simulate` with this
+        ``wind_series`` gives, bit for bit.
+        """
+        sim = copy.copy(self.sim)
+        sim.x, sim.events = self.sim.x.copy(), self.sim.events.copy()
+        times = (self.duration_s, self.t_wind_s, self.t_window_s)
+        sim.wind, turbulence = _wind_input(self.options, *times, None, wind_series)
+        config = {**self.config, "turbulence": turbulence, "wind_series": True}
+        return replace(self, sim=sim, config=config)
 
     def advance(self) -> Chunk:
         """Integrate the whole run with the scalar kernel (``Simulator.advance``)."""
@@ -371,6 +394,9 @@ def prepare_simulation(
         config,
         t_window,
         on_divergence,
+        opts,
+        t_wind,
+        duration,
     )
 
 
@@ -434,7 +460,7 @@ def _wind_input(
     duration: float,
     t_wind: float,
     t_window: float,
-    rng_wind: np.random.Generator,
+    rng_wind: np.random.Generator | None,
     wind_series: Callable | None,
 ) -> tuple[WindInput, bool]:
     """The wind over the whole run and whether it carries turbulence."""

@@ -2,81 +2,44 @@
 
 The gusted runs of a seed differ only in their wind: the rails, the vehicle, the start state
 and the step are the seed's. So a CMA-ES generation or a batch of random points is one
-:class:`railwind.physics.batched.BatchSimulator` call: the simulator is set up once (track,
-equilibrium, step check) and copied per gust set, each copy gets its own wind
-(:func:`railwind.analysis.stress.gust_wind_series`), and the lanes are integrated together.
-The batched kernel gives every lane the bits of the scalar one, and the results are summarised
-by the same code as :func:`railwind.simulate`'s (``railwind.simulation``'s own helpers), so
+:class:`railwind.physics.batched.BatchSimulator` call: the run is set up once by
+:func:`railwind.simulation.prepare_simulation` (track, equilibrium, step check), copied per gust
+set with its own wind (:meth:`~railwind.simulation.PreparedRun.with_wind_series`,
+:func:`railwind.analysis.stress.gust_wind_series`), and the lanes are integrated together.
+The batched kernel gives every lane the bits of the scalar one, and each lane is summarised by
+:meth:`~railwind.simulation.PreparedRun.finish`, :func:`railwind.simulate`'s own code, so
 :func:`evaluate_gusts_many` returns exactly what :func:`evaluate_gusts` returns for each gust set
 (a test compares them record by record, a derailing run included).
 """
 
 from __future__ import annotations
 
-import copy
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
 from railwind.analysis.stress.gusts import Gust, gust_wind_series
 from railwind.analysis.stress.objective import resolve_options, result_record
+from railwind.physics.batched import BatchSimulator, W
+from railwind.simulation import PreparedRun, prepare_simulation
 
 __all__ = ["BATCH_LANES", "evaluate_gusts_many"]
 
-#: Lanes per kernel call: two blocks of the kernel's 8 lanes. Each lane keeps its wheel records
-#: (about 8 MB for the default 250 m window), so a call's memory stays near 130 MB.
-BATCH_LANES = 16
+#: Lanes per kernel call: one block of the batched kernel. Each lane keeps its wheel records
+#: (about 8 MB for the default 250 m window), so a call's memory stays near 260 MB.
+BATCH_LANES = W
 
 
-def _setup(options: Mapping[str, Any], seed: int) -> dict[str, Any]:
-    """What :func:`railwind.simulate` computes before its wind: options, schedule, simulator."""
-    # simulate's own steps, in its order (railwind.simulation.simulate): same rails, same start
-    from railwind import simulation as sim_mod
-    from railwind.options import build
-    from railwind.physics.params import preset
-
-    opts = build(None, {**resolve_options(options, defaults=False), "seed": int(seed)}, where="simulate")
-    params = preset(opts.preset)
-    sw = sim_mod._switches(opts)
-    dt = sw.default_dt_s if opts.dt_s is None else opts.dt_s
-    speed_ms = opts.speed_kmh / 3.6
-    kappa = 0.0 if math.isinf(opts.radius_m) else 1.0 / opts.radius_m
-    t_wind, t_window = sim_mod.schedule(opts.speed_kmh, params, wind_ramp_s=opts.wind_ramp_s)
-    duration = opts.duration_s if opts.duration_s is not None else t_window + opts.eval_length_m / speed_ms
-    n_steps = int(round(duration / dt))
-    rng_irr, rng_wind = (np.random.default_rng(s) for s in np.random.SeedSequence(opts.seed).spawn(2))
-    base = sim_mod._start(opts, params, sw, dt, duration, rng_irr, speed_ms, kappa, True)
-    config = opts.to_dict()
-    # as simulate records a run with a wind_series (no turbulence of its own, no window delay)
-    config.update(turbulence=False, wind_mode=sw.wind_mode, wind_to=sw.wind_to, creep=sw.creep)
-    config.update(contact=sw.contact, duration_s=n_steps * dt, dt_s=dt, preset=params.name)
-    config.update(switches=sw.name, wind_series=True, window_delay_s=0.0)
-    return dict(
-        opts=opts,
-        base=base,
-        config=config,
-        speed_ms=speed_ms,
-        kappa=kappa,
-        t_wind=t_wind,
-        t_window=t_window,
-        duration=duration,
-        n_steps=n_steps,
-        rng_wind=rng_wind,
-    )
+def _prepare(options: Mapping[str, Any], seed: int) -> PreparedRun:
+    """The seed's run as :func:`railwind.simulate` sets it up (rails, start state, switches)."""
+    opts = {**resolve_options(options, defaults=False), "seed": int(seed)}
+    return prepare_simulation(**opts, on_divergence="report", record_state=False)
 
 
-def _run_lanes(su: dict[str, Any], seed: int, gust_sets, turbulence_indices) -> list:
+def _run_lanes(base: PreparedRun, seed: int, gust_sets, turbulence_indices) -> list:
     """One BatchSimulator call for up to :data:`BATCH_LANES` gust sets; their results."""
-    from railwind import simulation as sim_mod
-    from railwind.physics.batched import BatchSimulator
-
-    opts, base = su["opts"], su["base"]
-    sims = []
+    opts = base.options
+    runs = []
     for gusts, k in zip(gust_sets, turbulence_indices, strict=True):
-        s = copy.copy(base)  # shares rails and parameters; own state and events
-        s.x, s.events = base.x.copy(), base.events.copy()
         wind = gust_wind_series(
             gusts,
             wind_speed_ms=opts.wind_speed_ms,
@@ -86,16 +49,11 @@ def _run_lanes(su: dict[str, Any], seed: int, gust_sets, turbulence_indices) -> 
             turbulence=bool(opts.turbulence),
             turbulence_index=int(k),
         )
-        times = (su["duration"], su["t_wind"], su["t_window"])
-        s.wind, _ = sim_mod._wind_input(opts, *times, su["rng_wind"], wind)
-        sims.append(s)
-    chunks = BatchSimulator(sims, threads=1).advance(
-        su["n_steps"], su["speed_ms"], su["kappa"], opts.cant_rad, record_state=False
+        runs.append(base.with_wind_series(wind))
+    chunks = BatchSimulator([r.sim for r in runs], threads=1).advance(
+        base.n_steps, base.speed_ms, base.kappa_1m, base.cant_rad, record_state=False
     )
-    return [
-        sim_mod._make_result(s, c, su["config"], su["t_window"], su["n_steps"], "report")
-        for s, c in zip(sims, chunks, strict=True)
-    ]
+    return [r.finish(c) for r, c in zip(runs, chunks, strict=True)]
 
 
 def evaluate_gusts_many(
@@ -134,9 +92,9 @@ def evaluate_gusts_many(
         raise ParameterError(f"turbulence_indices has {len(ks)} entries for {len(gust_sets)} gust sets")
     if not gust_sets:
         return []
-    su = _setup(options, seed)
+    base = _prepare(options, seed)
     out: list[dict[str, Any]] = []
     for i in range(0, len(gust_sets), BATCH_LANES):
-        results = _run_lanes(su, seed, gust_sets[i : i + BATCH_LANES], ks[i : i + BATCH_LANES])
+        results = _run_lanes(base, seed, gust_sets[i : i + BATCH_LANES], ks[i : i + BATCH_LANES])
         out += [result_record(r, limit_set) for r in results]
     return out
