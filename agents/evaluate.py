@@ -220,7 +220,9 @@ def fast_rows(
 
     if args.engine == "episode" or not _is_v1(args.env) or args.record:
         return [], list(args.policies)
-    cache = args.outcome_cache or DEFAULT_CACHE_DIR
+    # the default folder keeps the tables of the standard configs; a run with --env-config
+    # overrides (a smoke test, a study) keeps its table in memory unless given a folder
+    cache = args.outcome_cache or (None if args.env_config else DEFAULT_CACHE_DIR)
     cache = None if str(cache).lower() == "none" else cache
     rows: list[dict[str, Any]] = []
     rest: list[str] = []
@@ -327,7 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--outcome-cache",
         default=None,
         metavar="DIR",
-        help="folder of the outcome tables (default agents/data/outcomes); 'none': in memory",
+        help="folder of the outcome tables (default agents/data/outcomes, or in memory with "
+        "--env-config overrides); 'none': in memory",
     )
     p.add_argument("--out", default="agents/results/eval")
     p.add_argument("--json", action="store_true", help="print a JSON list of per-policy results last")
