@@ -1,13 +1,13 @@
 """The default stress scenario on 20 paired seeds: CMA-ES against random search and the grid.
 
 Runs ``railwind.analysis.stress.run_stress`` with its defaults (docs/stress.md: the paper's curve
-at 100 km/h, 7 m/s turbulent mean wind at 90 deg, one gust within 10 m/s peak / 30 m integral,
-64 simulations per seed and optimiser) and copies the small results to ``docs/stress/``:
+at 100 km/h, a steady 7 m/s mean wind at 90 deg, one gust within 10.8 m/s peak / 32.4 m
+integral, 64 simulations per seed and optimiser) and copies the small results to ``docs/stress/``:
 ``stress_table.csv``, ``stress_runs.csv``, ``stress_summary.json``, ``worst_gust.json``,
 ``worst_wind.csv``, ``stress_convergence.png`` and ``study.json`` (command, wall time, the
 claims checked). The store (``--out``, default ``out/stress_study``) makes it resumable::
 
-    python benchmarks/stress_study.py --workers 2          # ~35 min on 2 busy cores
+    python benchmarks/stress_study.py --workers 2          # ~15 min on 2 busy cores (load 9-13)
 """
 
 from __future__ import annotations
@@ -24,8 +24,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--evaluations", type=int, default=64)
+    from railwind.analysis.stress.run import DEFAULT_EVALUATIONS
+
+    ap.add_argument("--seeds", type=int, default=20, help="how many seeds")
+    ap.add_argument("--seed-start", type=int, default=0, help="the first seed (calibration pilots: 100)")
+    ap.add_argument("--evaluations", type=int, default=DEFAULT_EVALUATIONS)
+    ap.add_argument("--optimizers", default="cma,random,grid")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "stress_study")
     ap.add_argument("--docs", type=Path, default=ROOT / "docs" / "stress")
@@ -35,9 +39,9 @@ def main() -> None:
 
     t0 = time.perf_counter()
     res = run_stress(
-        optimizers=("cma", "random", "grid"),
+        optimizers=tuple(args.optimizers.split(",")),
         evaluations=args.evaluations,
-        seeds=range(args.seeds),
+        seeds=range(args.seed_start, args.seed_start + args.seeds),
         out=args.out,
         workers=args.workers,
         record=True,

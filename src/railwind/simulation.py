@@ -10,10 +10,11 @@ irregularity realisation at every speed.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -74,6 +75,8 @@ class SimulationResult:
     params: VehicleParams = field(repr=False)
     switches: ModelSwitches = field(repr=False)
     irregularities: IrregularityProfile | None = field(default=None, repr=False)
+    # the summary's statistics-window record (load_record shares its derived quantities)
+    _window: criteria.LoadRecord | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def outcome(self) -> str:
@@ -108,6 +111,10 @@ class SimulationResult:
         """The wheel loads cut to the statistics window, validated once, for
         :func:`railwind.criteria.evaluate_limits` (one record serves every limit set)."""
         s = self.summary
+        w, speed_ms = self._window, float(s["speed_kmh"]) / 3.6
+        if w is not None and w.dt_s == float(s["dt_s"]) and list(w.window_s) == list(s["window_s"]):
+            # the same samples as below (the window starts at its first sample), validated once
+            return w.with_inputs(speed_ms=np.full(w.t_s.size, speed_ms), flange_N=None)
         return criteria.LoadRecord.from_arrays(
             self.t_s,
             self.P_N,
@@ -115,7 +122,7 @@ class SimulationResult:
             self.static_wheel_load_N,
             window_start_s=float(s["window_s"][0]),
             dt_s=float(s["dt_s"]),
-            speed_ms=float(s["speed_kmh"]) / 3.6,
+            speed_ms=speed_ms,
         )
 
     def to_dataframe(self):
@@ -226,6 +233,122 @@ def simulate(
         Its summary holds, beside each maximum over the statistics window, the settled value
         (``settled_*``: the mean over the last :data:`SETTLE_S` of the window, worst wheel).
     """
+    return prepare_simulation(
+        speed_kmh,
+        options=options,
+        params=params,
+        wind_series=wind_series,
+        window_delay_s=window_delay_s,
+        record_every=record_every,
+        on_divergence=on_divergence,
+        check_dt=check_dt,
+        record_state=record_state,
+        preset_name=preset_name,
+        **run_options,
+    ).run()
+
+
+@dataclass
+class PreparedRun:
+    """A :func:`simulate` run set up but not yet integrated (:func:`prepare_simulation`).
+
+    ``run()`` is what :func:`simulate` does with it: ``finish(advance())``. The analyzer's
+    batched runner instead steps the simulators of many prepared runs in one
+    :class:`~railwind.physics.batched.BatchSimulator` call (same bits per lane) and hands each
+    its chunk to ``finish``.
+
+    Attributes
+    ----------
+    sim : Simulator
+        The vehicle on its track in its initial state, with its wind input.
+    n_steps : int
+        RK4 steps of the run.
+    speed_ms, kappa_1m, cant_rad : float
+        Speed [m/s], curvature [1/m] and cant [rad], held for the run.
+    record_every : int
+        Keep every n-th step.
+    record_state : bool
+        Keep the 62 states at every recorded step.
+    config : dict
+        The settings as run (part of the summary).
+    t_window_s : float
+        Start of the statistics window [s].
+    on_divergence : {"raise", "report"}
+    options : RunOptions
+        The run options as validated.
+    t_wind_s, duration_s : float
+        Start of the wind ramp and the run's duration [s].
+    """
+
+    sim: Simulator
+    n_steps: int
+    speed_ms: float
+    kappa_1m: float
+    cant_rad: float
+    record_every: int
+    record_state: bool
+    config: dict
+    t_window_s: float
+    on_divergence: str
+    options: RunOptions
+    t_wind_s: float
+    duration_s: float
+
+    def with_wind_series(self, wind_series: Callable[[np.ndarray, float, float], np.ndarray]) -> PreparedRun:
+        """The same run on the same rails from the same start, under another wind series.
+
+        The copy shares the track and the parameters with this run and has its own state, events
+        and wind, so many copies can be stepped side by side in one batched-kernel call (the
+        stress search's gusts of one seed): each gives what :func:`simulate` with this
+        ``wind_series`` gives, bit for bit.
+        """
+        sim = copy.copy(self.sim)
+        sim.x, sim.events = self.sim.x.copy(), self.sim.events.copy()
+        times = (self.duration_s, self.t_wind_s, self.t_window_s)
+        sim.wind, turbulence = _wind_input(self.options, *times, None, wind_series)
+        config = {**self.config, "turbulence": turbulence, "wind_series": True}
+        return replace(self, sim=sim, config=config)
+
+    def advance(self) -> Chunk:
+        """Integrate the whole run with the scalar kernel (``Simulator.advance``)."""
+        return self.sim.advance(
+            self.n_steps,
+            self.speed_ms,
+            self.kappa_1m,
+            self.cant_rad,
+            record_every=self.record_every,
+            record_state=self.record_state,
+        )
+
+    def finish(self, chunk: Chunk) -> SimulationResult:
+        """The result of the run from the chunk of its one ``advance`` over ``n_steps``."""
+        return _make_result(self.sim, chunk, self.config, self.t_window_s, self.n_steps, self.on_divergence)
+
+    def run(self) -> SimulationResult:
+        return self.finish(self.advance())
+
+
+def prepare_simulation(
+    speed_kmh: float | None = None,
+    *,
+    options: RunOptions | None = None,
+    params: VehicleParams | None = None,
+    wind_series: Callable[[np.ndarray, float, float], np.ndarray] | None = None,
+    window_delay_s: float = 0.0,
+    record_every: int = 1,
+    on_divergence: str = "raise",
+    check_dt: bool = True,
+    record_state: bool = True,
+    preset_name: str | None = None,
+    **run_options: Any,
+) -> PreparedRun:
+    """:func:`simulate` up to the integration: validate, build the track, the initial state and
+    the wind, and return them as a :class:`PreparedRun` (same parameters as :func:`simulate`).
+
+    Returns
+    -------
+    PreparedRun
+    """
     if speed_kmh is not None:
         run_options["speed_kmh"] = speed_kmh
     if preset_name is not None:
@@ -255,18 +378,30 @@ def simulate(
     rng_irr, rng_wind = (np.random.default_rng(s) for s in seq.spawn(2))
     sim = _start(opts, params, sw, dt, duration, rng_irr, speed_ms, kappa, check_dt)
     sim.wind, turbulence = _wind_input(opts, duration, t_wind, t_window, rng_wind, wind_series)
-    chunk = sim.advance(
-        n_steps, speed_ms, kappa, opts.cant_rad, record_every=record_every, record_state=record_state
-    )
     # the settings as run: switch-set defaults resolved, the actual duration and step
     config = opts.to_dict()
     config.update(turbulence=turbulence, wind_mode=sw.wind_mode, wind_to=sw.wind_to, creep=sw.creep)
     config.update(contact=sw.contact, duration_s=n_steps * dt, dt_s=dt, preset=params.name)
     config.update(switches=sw.name, wind_series=wind_series is not None, window_delay_s=window_delay_s)
-    return _make_result(sim, chunk, config, t_window, n_steps, on_divergence)
+    return PreparedRun(
+        sim,
+        n_steps,
+        speed_ms,
+        kappa,
+        opts.cant_rad,
+        int(record_every),
+        record_state,
+        config,
+        t_window,
+        on_divergence,
+        opts,
+        t_wind,
+        duration,
+    )
 
 
 with_option_keywords(simulate)
+with_option_keywords(prepare_simulation)
 
 
 def _switches(opts: RunOptions) -> ModelSwitches:
@@ -325,7 +460,7 @@ def _wind_input(
     duration: float,
     t_wind: float,
     t_window: float,
-    rng_wind: np.random.Generator,
+    rng_wind: np.random.Generator | None,
     wind_series: Callable | None,
 ) -> tuple[WindInput, bool]:
     """The wind over the whole run and whether it carries turbulence."""
@@ -380,13 +515,14 @@ def settled_values(
     t0 = max(float(window_s[0]), t_end - SETTLE_S)
     sel = (t_s >= t0) & (t_s <= t_end)
     out: dict[str, Any] = {"settle_window_s": [t0, t_end]}
+    # the indices are element-wise: those of the selected samples only (the same values)
+    P, Q = np.asarray(P_N)[sel], np.asarray(Q_N)[sel]
     series = (
-        ("derailment_quotient", criteria.derailment_quotient(P_N, Q_N, P_s_N), dofs.WHEEL_NAMES),
-        ("offload_factor", criteria.offload_factor(P_N, P_s_N), dofs.WHEEL_NAMES),
-        ("overturn_factor", np.abs(criteria.overturn_factor(P_N, level="wheelset")), dofs.WHEELSETS),
+        ("derailment_quotient", criteria.derailment_quotient(P, Q, P_s_N), dofs.WHEEL_NAMES),
+        ("offload_factor", criteria.offload_factor(P, P_s_N), dofs.WHEEL_NAMES),
+        ("overturn_factor", np.abs(criteria.overturn_factor(P, level="wheelset")), dofs.WHEELSETS),
     )
     for name, y, names in series:
-        y = y[sel]
         ok = np.isfinite(y).any(axis=0)  # a wheel lifted throughout has no mean
         value, wheel = None, None
         if ok.any():
@@ -404,8 +540,11 @@ def _make_result(
     outcome = sim.status_name(chunk.status)
     if outcome == "diverged" and on_divergence == "raise":
         sim.raise_if_diverged(chunk)
-    P = chunk.wheel[:, W_P, :]
-    Q = chunk.wheel[:, W_Q, :]
+    # contiguous copies of the (n, 5, 8) record's rows: every index, window and criterion then
+    # runs over plain (n, 8) arrays (the same values; about 20 % less post-processing)
+    P = np.ascontiguousarray(chunk.wheel[:, W_P, :])
+    Q = np.ascontiguousarray(chunk.wheel[:, W_Q, :])
+    F = np.ascontiguousarray(chunk.wheel[:, W_FLANGE, :])
     Ps = sim.params.static_wheel_load_N
     t = chunk.t_s
     dt_rec = t[1] - t[0] if t.size > 1 else sim.dt_s
@@ -418,9 +557,10 @@ def _make_result(
         summary = {f"{kind}_{k}": None for k in names for kind in ("max", "settled")}
         summary.update(safe=False, window_s=[t_start, float(t[-1]) if t.size else 0.0])
     else:
-        summary = criteria.summarize(
-            t, P, Q, Ps, window_start_s=t_start, dt_s=dt_rec, flange_N=chunk.wheel[:, W_FLANGE, :]
-        )
+        # criteria.summarize on a record kept for load_record(): its Q/P and headline maxima are
+        # then computed once for the summary and every limit set
+        window = criteria.LoadRecord.from_arrays(t, P, Q, Ps, window_start_s=t_start, dt_s=dt_rec, flange_N=F)
+        summary = criteria.summarize_record(window)
         summary.update(settled_values(t, P, Q, Ps, summary["window_s"]))
     lifted = bool(np.isfinite(sim.events[EV_FIRST_LIFT_T]))
     if outcome == "completed" and lifted:
@@ -438,12 +578,12 @@ def _make_result(
         else 0
     )
     summary.update({k: v for k, v in config.items() if k not in summary})
-    return SimulationResult(
+    result = SimulationResult(
         t_s=t,
         x=chunk.x,
         P_N=P,
         Q_N=Q,
-        flange_N=chunk.wheel[:, W_FLANGE, :],
+        flange_N=F,
         normal_N=chunk.wheel[:, W_N, :],
         aero=chunk.aero,
         summary=summary,
@@ -452,6 +592,9 @@ def _make_result(
         switches=sim.switches,
         irregularities=sim.irregularities,
     )
+    if outcome != "diverged":
+        result._window = window
+    return result
 
 
-__all__ = ["SimulationResult", "simulate", "SimulationDiverged"]
+__all__ = ["PreparedRun", "SimulationResult", "prepare_simulation", "simulate", "SimulationDiverged"]

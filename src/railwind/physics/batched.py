@@ -56,6 +56,7 @@ from railwind.physics.equations import (
     A_YAW,
     JIT,
     JIT_INLINE,
+    JIT_NO_RC,
     N_AERO,
     N_WHEEL_ROWS,
     W_FLANGE,
@@ -93,13 +94,18 @@ from railwind.physics.irregularities import hermite_basis
 from railwind.physics.params import N_PARAMS
 from railwind.physics.simulator import V_MIN_MS, Chunk, Simulator
 
-JIT_BATCH = dict(JIT, nogil=True)
+# no reference counting in the block kernels (they allocate nothing; equations.JIT_NO_RC)
+JIT_BATCH = dict(JIT_NO_RC, nogil=True)
 
 # Lanes per block: the arena of a block is one flat array in which row r of lane v sits at
 # r * W + v. With W a compile-time constant every access of a loop is a constant offset from
 # one base pointer, so LLVM proves the rows independent and vectorises without runtime alias
 # checks (with a (rows, n) array of run-time stride it gave up: too many checks).
-W = 8
+# 32 lanes: with 8, LLVM fully unrolled the short lane loops and then left them scalar (numba runs
+# no SLP vectoriser), so only some loops vectorised; 32 measured 1.4x faster per vehicle-step than
+# 8 (the outcome rules 4x), 16 in between. A batch is padded to whole blocks (padding lanes are
+# computed too), so batches of a multiple of 32 use the kernel fully.
+W = 32
 # Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
 # generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
 R_XS = 0
@@ -567,53 +573,58 @@ def batch_check(a, dt):
             within = abs(xv) <= DIVERGED_DISP if i < dofs.N_DOF else abs(kv) <= lim
             ok = math.isfinite(xv) & math.isfinite(kv) & within
             a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
-    for v in range(W):
-        if a[ix(L_ACTIVE, v)] != 0.0:
-            a[ix(L_STATUS, v)] = _check_lane(a, v, dt)
+    for v in range(W):  # the outcome rules, branch-free (vectorised); stopped lanes keep theirs
+        _check_lane(a, v, dt, a[ix(L_ACTIVE, v)] != 0.0)
 
 
 @njit(**JIT_INLINE)
-def _check_lane(a, v, dt):
-    """The lift, derailment and overturning rules of check_outcome for lane ``v``."""
+def _check_lane(a, v, dt, active):
+    """The lift, derailment and overturning rules of check_outcome for lane ``v`` as selects:
+    every event row and the status row are written with their new value where the lane is
+    ``active`` and their old one elsewhere (the same values as the scalar kernel's branches)."""
     t = a[ix(L_T, v)]
     e = R_EV
     st = STATUS_OK
     fresh = t > a[ix(e + EV_CHECKED_T, v)]
-    a[ix(e + EV_CHECKED_T, v)] = t
+    wheel_no = a[ix(e + EV_STATUS_WHEEL, v)]
     any_lift = False
     for k in range(8):
-        if a[ix(R_WHEEL + 8 * W_N + k, v)] == 0.0:
-            any_lift = True
-            if a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + prm.P_HF, v)]:
-                st = STATUS_DERAILED
-                a[ix(e + EV_STATUS_WHEEL, v)] = k
-    if any_lift and fresh:
-        a[ix(e + EV_LIFT_STEPS, v)] += 1.0
-        if math.isnan(a[ix(e + EV_FIRST_LIFT_T, v)]):
-            a[ix(e + EV_FIRST_LIFT_T, v)] = t
+        lifted = a[ix(R_WHEEL + 8 * W_N + k, v)] == 0.0
+        derailed = lifted & (a[ix(R_WHEEL + 8 * W_LIFT + k, v)] > a[ix(R_P + prm.P_HF, v)])
+        any_lift |= lifted
+        st = STATUS_DERAILED if derailed else st
+        wheel_no = float(k) if derailed else wheel_no
+    count = any_lift & fresh
+    steps = a[ix(e + EV_LIFT_STEPS, v)]
+    first = a[ix(e + EV_FIRST_LIFT_T, v)]
+    new_steps = steps + 1.0 if count else steps
+    new_first = t if count & math.isnan(first) else first
     for b in range(2):
         for side in range(2):
             slot = e + EV_LIFT_TIMER + 2 * b + side
             n_front = a[ix(R_WHEEL + 8 * W_N + 4 * b + side, v)]
             n_rear = a[ix(R_WHEEL + 8 * W_N + 4 * b + 2 + side, v)]
-            if n_front == 0.0 and n_rear == 0.0:
-                if fresh:
-                    a[ix(slot, v)] += dt
-                if a[ix(slot, v)] >= OVERTURN_LIFT_S - 0.5 * dt and st == STATUS_OK:
-                    st = STATUS_OVERTURNED
-                    a[ix(e + EV_STATUS_WHEEL, v)] = 2 * b + side
-            else:
-                a[ix(slot, v)] = 0.0
-    if abs(a[ix(R_XS + dofs.C0 + dofs.BPHI, v)]) >= OVERTURN_ROLL_RAD and st == STATUS_OK:
-        st = STATUS_OVERTURNED
-        a[ix(e + EV_STATUS_WHEEL, v)] = -1
-    if a[ix(L_SANE, v)] == 0.0:
-        st = STATUS_DIVERGED  # overrides an outcome seen in the same step
-    return st
+            both = (n_front == 0.0) & (n_rear == 0.0)
+            timer = a[ix(slot, v)]
+            timer = timer + dt if both & fresh else timer
+            over = both & (timer >= OVERTURN_LIFT_S - 0.5 * dt) & (st == STATUS_OK)
+            st = STATUS_OVERTURNED if over else st
+            wheel_no = float(2 * b + side) if over else wheel_no
+            timer = timer if both else 0.0
+            a[ix(slot, v)] = timer if active else a[ix(slot, v)]
+    roll = (abs(a[ix(R_XS + dofs.C0 + dofs.BPHI, v)]) >= OVERTURN_ROLL_RAD) & (st == STATUS_OK)
+    st = STATUS_OVERTURNED if roll else st
+    wheel_no = -1.0 if roll else wheel_no
+    st = STATUS_DIVERGED if a[ix(L_SANE, v)] == 0.0 else st  # overrides an outcome of the same step
+    a[ix(e + EV_CHECKED_T, v)] = t if active else a[ix(e + EV_CHECKED_T, v)]
+    a[ix(e + EV_STATUS_WHEEL, v)] = wheel_no if active else a[ix(e + EV_STATUS_WHEEL, v)]
+    a[ix(e + EV_LIFT_STEPS, v)] = new_steps if active else steps
+    a[ix(e + EV_FIRST_LIFT_T, v)] = new_first if active else first
+    a[ix(L_STATUS, v)] = float(st) if active else a[ix(L_STATUS, v)]
 
 
 # The row-by-row loops below run over whole row blocks (rows r0 .. r0 + m of all W lanes are
-# one contiguous run): a loop of 8 lanes is fully unrolled by LLVM and then left scalar.
+# one contiguous run).
 @njit(**JIT_INLINE)
 def _stage_input(a, h, rk):
     """Derivative input R_X = R_XS + h * (stage rows ``rk``)."""
@@ -754,7 +765,7 @@ def rk4_batch(
             _rk4_update(a, dt)
 
 
-@njit(**JIT_BATCH)
+@njit(**dict(JIT, nogil=True))
 def _fill_call_constants(arena, speed, kappa, cant, theta_w):
     """Per-call constants of every lane, with the scalar kernel's own function."""
     p_lane = np.empty(N_PARAMS)
@@ -818,11 +829,7 @@ class BatchSimulator:
             raise ParameterError("sims must hold at least one Simulator")
         self.dt_s = sims[0].dt_s
         self._aero_tab = sims[0]._aero_tab
-        for i, s in enumerate(sims):
-            if s.dt_s != self.dt_s:
-                raise ParameterError(f"sims[{i}].dt_s={s.dt_s!r} differs from sims[0].dt_s={self.dt_s!r}")
-            if not np.array_equal(s._aero_tab, self._aero_tab):
-                raise ParameterError(f"sims[{i}] has a different aerodynamic table from sims[0]")
+        self._check(sims)
         self.sims = sims
         self.n_blocks = -(-len(sims) // W)
         n_cpu = os.cpu_count() or 1
@@ -832,6 +839,28 @@ class BatchSimulator:
         self._arena = np.zeros((self.n_blocks, N_ROWS * W))
         self._irr_keys: list[tuple] = []
         self._wind_keys: list[tuple] = []
+        self._irr: np.ndarray | None = None
+        self._slots: dict[int, tuple[int, object]] = {}
+
+    def _check(self, sims: list[Simulator]) -> None:
+        for i, s in enumerate(sims):
+            if s.dt_s != self.dt_s:
+                raise ParameterError(f"sims[{i}].dt_s={s.dt_s!r} differs from sims[0].dt_s={self.dt_s!r}")
+            if not np.array_equal(s._aero_tab, self._aero_tab):
+                raise ParameterError(f"sims[{i}] has a different aerodynamic table from sims[0]")
+
+    def replace_sims(self, sims: Sequence[Simulator]) -> None:
+        """Step these simulators from now on (a vector env's reset makes a new ``Simulator``):
+        as many blocks as before, the same ``dt_s`` and aerodynamic table. The packed rail
+        profiles that are still in use are kept, so only new profiles are copied."""
+        sims = list(sims)
+        if not sims or -(-len(sims) // W) != self.n_blocks:
+            raise ParameterError(
+                f"sims has {len(sims)} simulators; this batch takes {(self.n_blocks - 1) * W + 1} to "
+                f"{self.n_blocks * W} (a new BatchSimulator takes any number)"
+            )
+        self._check(sims)
+        self.sims = sims
 
     def __len__(self) -> int:
         return len(self.sims)
@@ -847,17 +876,7 @@ class BatchSimulator:
         irr_keys = [(s.irregularities, s._irr[2]) for s in self.sims]
         if not _same_keys(irr_keys, self._irr_keys):
             self._irr_keys = irr_keys
-            profiles: dict[int, int] = {}  # a profile object shared by simulators is stored once
-            self._profile_of = [
-                profiles.setdefault(id(self._lane_sim(j).irregularities), len(profiles))
-                for j in range(n_lanes)
-            ]
-            m = max(s._irr[2].shape[1] for s in self.sims)
-            self._irr = np.zeros((len(profiles), m, 2 * 4))  # node-major: values then slopes
-            for j in range(n_lanes):
-                sim, i = self._lane_sim(j), self._profile_of[j]
-                k = sim._irr[2].shape[1]
-                self._irr[i, :k, :4], self._irr[i, :k, 4:] = sim._irr[2].T, sim._irr[3].T
+            self._pack_profiles()
         wind_keys = [
             (w, w.along_ms, w.vertical_ms, w.t0_s, w.dt_s, w.angle_deg) for w in (s.wind for s in self.sims)
         ]
@@ -869,6 +888,28 @@ class BatchSimulator:
                 w = self._lane_sim(j).wind
                 self._wind_along[j, : w.along_ms.shape[0]] = w.along_ms
                 self._wind_vert[j, : w.vertical_ms.shape[0]] = w.vertical_ms
+
+    def _pack_profiles(self) -> None:
+        """Node-major copies of the lanes' rail profiles (values then slopes per node), one slot
+        per distinct profile object (shared by simulators: stored once); the slots of profiles
+        still in use are kept, new ones take free slots (all are repacked when they do not fit)."""
+        lanes = [self._lane_sim(j) for j in range(self.n_blocks * W)]
+        need = {id(s.irregularities): s for s in lanes}
+        m = max(s._irr[2].shape[1] for s in need.values())
+        keep = {k: v for k, v in self._slots.items() if k in need}
+        if self._irr is None or m > self._irr.shape[1] or len(need) > self._irr.shape[0]:
+            self._irr = np.zeros((len(need), m, 2 * 4))
+            keep = {}
+        used = {slot for slot, _ in keep.values()}
+        free = (i for i in range(self._irr.shape[0]) if i not in used)
+        for k, sim in need.items():
+            if k not in keep:
+                _, _, val, slope = sim._irr
+                slot, n = next(free), val.shape[1]
+                self._irr[slot, :n, :4], self._irr[slot, :n, 4:] = val.T, slope.T
+                keep[k] = (slot, sim.irregularities)  # holding the profile keeps its id unique
+        self._slots = keep
+        self._profile_of = [keep[id(s.irregularities)][0] for s in lanes]
 
     def _pack_lanes(self) -> np.ndarray:
         """State, parameters, events and per-lane inputs into the arena; returns theta_w."""

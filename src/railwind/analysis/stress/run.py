@@ -22,15 +22,19 @@ from typing import Any
 
 import numpy as np
 
+from railwind.analysis.stress.batch import evaluate_gusts_many
 from railwind.analysis.stress.gusts import Gust, GustBudget, GustSpace
 from railwind.analysis.stress.objective import evaluate_gusts, option, resolve_options
 from railwind.analysis.stress.search import OPTIMIZERS, maximize
 from railwind.errors import ParameterError, check_choice
 
-__all__ = ["StressResult", "run_stress", "space_from_dict", "task_key"]
+__all__ = ["DEFAULT_EVALUATIONS", "StressResult", "run_stress", "space_from_dict", "task_key"]
 
 STORE_SCHEMA = 1
 LIMIT_INDEX = 0.8  # the index value at which a criterion reaches its limit
+#: Simulations per seed and optimiser of the default stress scenario (docs/stress.md: with
+#: :data:`~railwind.analysis.stress.DEFAULT_OPTIONS` and ``GustSpace()`` the calibrated default).
+DEFAULT_EVALUATIONS = 64
 
 
 def space_from_dict(d: Mapping[str, Any]) -> GustSpace:
@@ -77,18 +81,22 @@ def run_task(item: tuple[str, dict[str, Any]]) -> dict[str, Any]:
         v = float(option(opts, "speed_kmh")) / 3.6
         runs: list[dict[str, Any]] = []
 
-        def f(x: np.ndarray) -> float:
-            gusts, k = space.decode(x, v)
-            r = evaluate_gusts(opts, seed, gusts, turbulence_index=k, limit_set=ls)
-            runs.append(
-                {
-                    "x": [float(a) for a in x],
-                    "turbulence_index": k,
-                    "gusts": [g.to_dict() for g in gusts],
-                    **r,
-                }
+        def f(xs: np.ndarray) -> list[float]:
+            # one batched kernel call per generation / batch (evaluate_gusts' bits per point)
+            decoded = [space.decode(x, v) for x in xs]
+            recs = evaluate_gusts_many(
+                opts, seed, [g for g, _ in decoded], turbulence_indices=[k for _, k in decoded], limit_set=ls
             )
-            return r["index"]
+            for x, (gusts, k), r in zip(xs, decoded, recs, strict=True):
+                runs.append(
+                    {
+                        "x": [float(a) for a in x],
+                        "turbulence_index": k,
+                        "gusts": [g.to_dict() for g in gusts],
+                        **r,
+                    }
+                )
+            return [r["index"] for r in recs]
 
         maximize(
             f,
@@ -98,6 +106,7 @@ def run_task(item: tuple[str, dict[str, Any]]) -> dict[str, Any]:
             _opt_seed(seed, task["optimizer"]),
             default=space.default_point(),
             position_axes=[5 * i for i in range(space.n_gusts)],
+            batched=True,
         )
         rec = {"history": runs}
     return {
@@ -178,6 +187,11 @@ def make_tasks(
         raise ParameterError(f"space={space!r} must be a GustSpace")
     check_choice("limit_set", limit_set, tuple(criteria.LIMIT_SETS))
     opts = resolve_options(options)
+    if space.turbulence_seeds > 1 and not option(opts, "turbulence"):
+        raise ParameterError(
+            f"turbulence_seeds={space.turbulence_seeds} searches turbulence realisations, but the run "
+            "has turbulence=False (the default stress scenario): set turbulence=True"
+        )
     base = {"options": opts, "limit_set": limit_set}
     tasks = []
     for s in _check_seeds(seeds):
@@ -219,7 +233,7 @@ def run_stress(
     options: Mapping[str, Any] | None = None,
     *,
     optimizers: Sequence[str] | str = ("cma",),
-    evaluations: int = 64,
+    evaluations: int = DEFAULT_EVALUATIONS,
     seeds: Sequence[int] | int = (0,),
     space: GustSpace | None = None,
     limit_set: str = "paper",
