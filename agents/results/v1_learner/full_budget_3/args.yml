@@ -1,0 +1,15 @@
+algo: ppo_lag
+env: railwind/SpeedAdvisory-v1
+level: 1
+seed: 3
+n_timesteps: 300000
+n_envs: null
+hyperparams: null
+hp: []
+env_config: []
+run_dir: agents/runs/ppo_lag_level1_full_3
+subproc: false
+vec: auto
+validate: 400
+threads: 1
+quiet: false
