@@ -771,13 +771,17 @@ class ModelPolicy:
                 "env id, level and observation config it was trained on"
             )
 
-    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """The observation (or a batch of them) as the model saw it in training: VecNormalize's
+        statistics applied and clipped, float32."""
         x = np.asarray(obs, dtype=np.float32)
-        if self.obs_rms is not None:
-            x = np.clip(
-                (x - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps), -self.clip_obs, self.clip_obs
-            ).astype(np.float32)
-        action, _ = self.model.predict(x, deterministic=True)
+        if self.obs_rms is None:
+            return x
+        z = (x - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        action, _ = self.model.predict(self.normalize(obs), deterministic=True)
         return np.asarray(action, dtype=np.float32)
 
 

@@ -217,13 +217,7 @@ def batch_actor(policy: Any, runner: LaneRunner, wrapper_kwargs: dict[str, Any] 
 def predict_batch(policy: Any, obs: np.ndarray) -> np.ndarray:
     """``policy(obs_i, env)`` of :class:`agents.common.ModelPolicy` for a batch of observations
     (k, n): the VecNormalize statistics, then ``model.predict(batch, deterministic=True)``."""
-    x = np.asarray(obs, dtype=np.float32)
-    if policy.obs_rms is not None:
-        x = np.clip(
-            (x - policy.obs_rms.mean) / np.sqrt(policy.obs_rms.var + policy.eps),
-            -policy.clip_obs,
-            policy.clip_obs,
-        ).astype(np.float32)
+    x = policy.normalize(obs)
     action, _ = policy.model.predict(x, deterministic=True)
     return np.asarray(action, dtype=np.float32).reshape(len(x), -1)
 

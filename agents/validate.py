@@ -32,19 +32,14 @@ def batched_policy(run_dir: str | Path):
     """(act, config): ``act(obs)`` the deterministic actions of the run's model for a batch of
     raw observations (VecNormalize statistics applied); ``config`` the run's config.yml."""
     from agents.common import load_run
+    from agents.rollouts import predict_batch
 
     d = Path(run_dir)
     cfg = yaml.safe_load((d / "config.yml").read_text("utf-8"))
     pol = load_run(d)
 
     def act(obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs, dtype=np.float32)
-        if pol.obs_rms is not None:
-            x = np.clip(
-                (x - pol.obs_rms.mean) / np.sqrt(pol.obs_rms.var + pol.eps), -pol.clip_obs, pol.clip_obs
-            ).astype(np.float32)
-        a, _ = pol.model.predict(x, deterministic=True)
-        return np.asarray(a, dtype=np.float32).reshape(len(x), -1)
+        return predict_batch(pol, obs)
 
     return act, cfg
 
