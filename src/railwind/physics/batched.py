@@ -109,11 +109,8 @@ W = 32
 # Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
 # generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
 R_XS = 0
-R_K1 = R_XS + dofs.N_STATE
-R_K2 = R_K1 + dofs.N_STATE
-R_K3 = R_K2 + dofs.N_STATE
-R_K4 = R_K3 + dofs.N_STATE
-R_X = R_K4 + dofs.N_STATE
+R_ACC = R_XS + dofs.N_STATE  # the running RK4 sum k1 + 2 k2 + 2 k3 (+ k4)
+R_X = R_ACC + dofs.N_STATE
 R_DX = R_X + dofs.N_STATE
 R_GF = R_DX + dofs.N_STATE
 R_P = R_GF + dofs.N_DOF
@@ -562,14 +559,14 @@ def batch_derivative(a):
 @njit(**JIT_BATCH)
 def batch_check(a, dt):
     """:func:`railwind.physics.integrator.check_outcome` for every active lane on the state
-    R_XS with derivative R_K1: the same rules, lift timers and event updates; writes the lane's
+    R_XS with derivative R_DX (its first stage): the same rules, lift timers and event updates; writes the lane's
     status row (active lanes only)."""
     for v in range(W):
         a[ix(L_SANE, v)] = 1.0
     for i in range(dofs.N_STATE):  # the divergence guards, vectorised across lanes
         lim = _ACC_LIMIT[i - dofs.N_DOF] if i >= dofs.N_DOF else 0.0
         for v in range(W):
-            xv, kv = a[ix(R_XS + i, v)], a[ix(R_K1 + i, v)]
+            xv, kv = a[ix(R_XS + i, v)], a[ix(R_DX + i, v)]
             within = abs(xv) <= DIVERGED_DISP if i < dofs.N_DOF else abs(kv) <= lim
             ok = math.isfinite(xv) & math.isfinite(kv) & within
             a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
@@ -626,52 +623,51 @@ def _check_lane(a, v, dt, active):
 # The row-by-row loops below run over whole row blocks (rows r0 .. r0 + m of all W lanes are
 # one contiguous run).
 @njit(**JIT_INLINE)
-def _stage_input(a, h, rk):
-    """Derivative input R_X = R_XS + h * (stage rows ``rk``)."""
-    for j in range(dofs.N_STATE * W):
-        a[R_X * W + j] = a[R_XS * W + j] + h * a[rk * W + j]
-
-
-@njit(**JIT_INLINE)
 def _copy_rows(a, dst, src, n_rows):
     for j in range(n_rows * W):
         a[dst * W + j] = a[src * W + j]
 
 
+@njit(**JIT_INLINE)
+def _next_stage(a, first, weight, h):
+    """Fold the derivative R_DX into the RK4 sum R_ACC (``weight`` 1 or 2; the first stage
+    starts it) and write the next stage's input R_X = R_XS + h R_DX, in one pass. The sum
+    k1 + 2 k2 + 2 k3 + k4 of the scalar kernel is evaluated left to right, so accumulating it
+    stage by stage is the same operations in the same order (the same bits), and the stages
+    need no rows of their own."""
+    for j in range(dofs.N_STATE * W):
+        k = a[R_DX * W + j]
+        a[R_ACC * W + j] = k if first else a[R_ACC * W + j] + weight * k
+        a[R_X * W + j] = a[R_XS * W + j] + h * k
+
+
 @njit(**JIT_BATCH)
 def _rk4_update(a, dt):
-    """The RK4 combination of the scalar kernel, applied to active lanes only (computed for all
-    lanes, vectorised; a stopped lane's state is put back from a copy)."""
-    stopped = False
-    for v in range(W):
-        stopped |= a[ix(L_ACTIVE, v)] == 0.0
-    if stopped:
-        _copy_rows(a, R_X, R_XS, dofs.N_STATE)
-    for j in range(dofs.N_STATE * W):
-        x = a[R_XS * W + j]
-        k1, k2, k3, k4 = a[R_K1 * W + j], a[R_K2 * W + j], a[R_K3 * W + j], a[R_K4 * W + j]
-        a[R_XS * W + j] = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    if stopped:
+    """The RK4 combination x + dt / 6 (k1 + 2 k2 + 2 k3 + k4) of the scalar kernel, applied to
+    active lanes (a stopped lane keeps its state); R_X receives the new state too (the next
+    step's first stage input)."""
+    c = dt / 6.0
+    for i in range(dofs.N_STATE):
         for v in range(W):
-            if a[ix(L_ACTIVE, v)] == 0.0:
-                for i in range(dofs.N_STATE):
-                    a[ix(R_XS + i, v)] = a[ix(R_X + i, v)]
+            x = a[ix(R_XS + i, v)]
+            new = x + c * (a[ix(R_ACC + i, v)] + a[ix(R_DX + i, v)])
+            new = new if a[ix(L_ACTIVE, v)] != 0.0 else x
+            a[ix(R_XS + i, v)] = new
+            a[ix(R_X + i, v)] = new
 
 
 @njit(**JIT_BATCH)
 def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
-    """Row ``row`` of the outputs for every lane of block ``blk`` (a stopped lane's rows past
-    its end are never read)."""
-    lo = blk * W
-    for v in range(W):
-        if record_state:
-            for i in range(dofs.N_STATE):
-                out_x[lo + v, row, i] = a[ix(R_XS + i, v)]
-        for r in range(N_WHEEL_ROWS):
-            for k in range(8):
-                out_wheel[lo + v, row, r, k] = a[ix(R_WHEEL + 8 * r + k, v)]
-        for r in range(N_AERO):
-            out_aero[lo + v, row, r] = a[ix(R_AER + r, v)]
+    """Row ``row`` of the outputs of block ``blk``: the arena's state, wheel and load rows as
+    they are (struct-of-arrays, lane fastest), so the record is three contiguous copies (a
+    stopped lane's rows past its end are never read)."""
+    if record_state:
+        for j in range(dofs.N_STATE * W):
+            out_x[blk, row, j] = a[R_XS * W + j]
+    for j in range(N_WHEEL_ROWS * 8 * W):
+        out_wheel[blk, row, j] = a[R_WHEEL * W + j]
+    for j in range(N_AERO * W):
+        out_aero[blk, row, j] = a[R_AER * W + j]
 
 
 @njit(**JIT_INLINE)
@@ -717,21 +713,21 @@ def rk4_batch(
 
     Lane ``v`` of block ``k`` does what :func:`railwind.physics.integrator.rk4_integrate` does
     for one vehicle, with its state, parameters, inputs and events in the arena rows (filled by
-    :class:`BatchSimulator`). Row ``r`` of ``out_x`` (n, R, 62), ``out_wheel`` (n, R, 5, 8) and
-    ``out_aero`` (n, R, 5) receives step ``r * record_every``. Writes each lane's status (arena
+    :class:`BatchSimulator`). Row ``r`` of ``out_x`` (n_blocks, R, 62 W), ``out_wheel``
+    (n_blocks, R, 40 W) and ``out_aero`` (n_blocks, R, 5 W) receives step ``r * record_every``
+    in the arena's layout (:func:`_record`). Writes each lane's status (arena
     row L_STATUS), ``steps`` done and ``rows`` written.
     """
     h2 = 0.5 * dt
     for blk in range(blk0, blk1):
         a = arena[blk]
         lo = blk * W
+        _copy_rows(a, R_X, R_XS, dofs.N_STATE)  # from here on _rk4_update keeps R_X = R_XS
         for step in range(n_steps + 1):
             _set_times(a, step, dt, 0.0)
-            _copy_rows(a, R_X, R_XS, dofs.N_STATE)
             if step == 0 or not _times_repeat(a):  # else the last stage's inputs are these
                 batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
             batch_derivative(a)
-            _copy_rows(a, R_K1, R_DX, dofs.N_STATE)
             batch_check(a, dt)
             if step % record_every == 0:
                 _record(a, blk, step // record_every, record_state, out_x, out_wheel, out_aero)
@@ -750,18 +746,15 @@ def rk4_batch(
                 break
             _set_times(a, step, dt, h2)
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)  # both mid stages
-            _stage_input(a, h2, R_K1)
+            _next_stage(a, True, 1.0, h2)
             batch_derivative(a)
-            _copy_rows(a, R_K2, R_DX, dofs.N_STATE)
-            _stage_input(a, h2, R_K2)
+            _next_stage(a, False, 2.0, h2)
             batch_derivative(a)
-            _copy_rows(a, R_K3, R_DX, dofs.N_STATE)
             _set_times(a, step, dt, dt)
             _copy_rows(a, L_TPREV, L_T, 1)
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
-            _stage_input(a, dt, R_K3)
+            _next_stage(a, False, 2.0, dt)
             batch_derivative(a)
-            _copy_rows(a, R_K4, R_DX, dofs.N_STATE)
             _rk4_update(a, dt)
 
 
@@ -973,10 +966,12 @@ class BatchSimulator:
         theta = self._pack_lanes()
         _fill_call_constants(self._arena, speed, kappa, cant, theta)
         rows = n_steps // record_every + 1
-        # lane-major, so each lane's record is contiguous (as a Simulator's chunk would be)
-        out_x = np.empty((n_lanes, rows if record_state else 1, dofs.N_STATE))
-        out_wheel = np.empty((n_lanes, rows, N_WHEEL_ROWS, 8))
-        out_aero = np.empty((n_lanes, rows, N_AERO))
+        # block-major in the arena's layout (lane fastest): a record row is a contiguous copy;
+        # a lane's chunk is a strided view of it (_unpack)
+        nb = self.n_blocks
+        out_x = np.empty((nb, rows if record_state else 1, dofs.N_STATE * W))
+        out_wheel = np.empty((nb, rows, N_WHEEL_ROWS * 8 * W))
+        out_aero = np.empty((nb, rows, N_AERO * W))
         steps, nrec = np.zeros(n_lanes, dtype=np.int64), np.zeros(n_lanes, dtype=np.int64)
         args = (
             n_steps,
@@ -1013,6 +1008,10 @@ class BatchSimulator:
     ) -> list[Chunk]:
         """Write state, time, arc length and events back to the simulators; build the chunks."""
         chunks = []
+        nb, n_rec = self.n_blocks, out_wheel.shape[1]
+        x_lanes = out_x.reshape(nb, out_x.shape[1], dofs.N_STATE, W)
+        wheel_lanes = out_wheel.reshape(nb, n_rec, N_WHEEL_ROWS, 8, W)
+        aero_lanes = out_aero.reshape(nb, n_rec, N_AERO, W)
         for j, sim in enumerate(self.sims):
             a = self._arena[j // W].reshape(N_ROWS, W)
             v = j % W
@@ -1023,9 +1022,11 @@ class BatchSimulator:
             sim.t_s += k * sim.dt_s
             sim.s_m += k * sim.dt_s * float(speed[j])
             t = t0 + np.arange(r) * record_every * sim.dt_s
-            x_rec = out_x[j, :r] if record_state else sim.x[None, :].copy()
+            blk = j // W
+            x_rec = x_lanes[blk, :r, :, v] if record_state else sim.x[None, :].copy()
             status_t = float(sim.events[EV_STATUS_T]) if st != STATUS_OK else math.nan
-            chunks.append(Chunk(t, x_rec, out_wheel[j, :r], out_aero[j, :r], st, status_t))
+            wheel, aero = wheel_lanes[blk, :r, :, :, v], aero_lanes[blk, :r, :, v]
+            chunks.append(Chunk(t, x_rec, wheel, aero, st, status_t))
         return chunks
 
 
