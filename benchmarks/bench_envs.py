@@ -235,7 +235,7 @@ def v1_overhead(repeats: int, levels: tuple[int, ...] = (0, 1, 2)) -> dict:
 
 
 def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] | None = None) -> dict:
-    """Env steps/s of the native v1 vector env at each of ``sizes`` envs (default: one and two
+    """Env steps/s of the native v1 vector env at each of ``sizes`` envs (default: two and four
     blocks of the batched kernel, :data:`railwind.physics.batched.W` lanes each; 2 kernel threads) and
     of gymnasium's AsyncVectorEnv with 2 spawned workers (one env each), the same random
     policy and seeds, repeats interleaved; medians and the ratio native / async."""
@@ -244,7 +244,7 @@ def native_vector(steps: int, repeats: int, sizes: tuple[int, ...] | None = None
     import railwind.envs  # noqa: F401
     from railwind.physics.batched import W
 
-    sizes = sizes or (W, 2 * W)
+    sizes = sizes or (2 * W, 4 * W)
     env_id = "railwind/SpeedAdvisory-v1"
     vecs = {
         "async": gym.make_vec(

@@ -66,3 +66,31 @@ def test_window_length_and_reset():
     assert out[I_QP_MA] == pytest.approx(0.5)
     stream.reset()
     assert np.isnan(stream.update_pq(P[:1], Q[:1])[I_QP_MA])
+
+
+def test_block_streams_equal_single_streams_bit_for_bit():
+    # a vector env feeds many streams from the batched kernel's block-major record
+    # (n, rows, 8, W) at once: each stream must end in the same state with the same maxima as
+    # its own IndexStream.update on its lane, over two calls (the window spans them), with
+    # lanes of different lengths (a vehicle that stopped early) and lifted wheels
+    from railwind.criteria.streaming import update_streams
+    from railwind.physics.equations import N_WHEEL_ROWS, W_P, W_Q
+
+    n, w_lanes = 301, 6
+    lanes = np.array([0, 2, 3, 5])
+    n_rows = np.array([301, 301, 40, 301])
+    single = [IndexStream(P_S * (1 + 0.1 * j), DT) for j in range(len(lanes))]
+    many = [IndexStream(P_S * (1 + 0.1 * j), DT) for j in range(len(lanes))]
+    for call in range(2):
+        rec = np.zeros((n, N_WHEEL_ROWS, 8, w_lanes))
+        for v in range(w_lanes):
+            P, Q = _record(n, 10 * call + v, 0.2)
+            rec[:, W_P, :, v], rec[:, W_Q, :, v] = P, Q
+        update_streams(many, rec, lanes, n_rows, first=1)
+        for j, v in enumerate(lanes):
+            want = single[j].update(rec[: n_rows[j], :, :, v], 1)
+            assert np.array_equal(many[j].out, want, equal_nan=True)
+            assert np.array_equal(many[j].ring, single[j].ring)
+            assert np.array_equal(many[j].ring_valid, single[j].ring_valid)
+            assert np.array_equal(many[j].state, single[j].state)
+    assert np.isfinite(many[0].out[I_QP_MA]) and many[0].out[I_LIFTED] == 1.0

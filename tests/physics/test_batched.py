@@ -208,3 +208,71 @@ def test_replace_sims_packs_only_the_new_profile():
     assert bs._profile_of[0] == slot0 and bs._irr.shape[0] == 2
     with pytest.raises(ParameterError, match="sims has 0 simulators"):
         bs.replace_sims([])
+
+
+# Uniform-switch batches run on kernels compiled for their switches (batched.switch_code).
+# The default switches with lanes that complete, lift, overturn, derail and diverge (a primary
+# vertical stiffness far beyond the RK4 limit of dt), and a second set with every other branch.
+UNIFORM = {
+    "default": ({}, [(0, {}), (1, {}), (5, {}), (6, {}), (0, {"KPZ": 1e13}), (4, {})]),
+    "others": (
+        {
+            "contact": "hertz",
+            "creep": "paper",
+            "gyroscopic": False,
+            "flange": False,
+            "pdelta": False,
+            "bump_stop": False,
+            "wind_mode": "paper",
+        },
+        [(0, {}), (2, {}), (9, {}), (5, {})],
+    ),
+}
+
+
+def _uniform_lane(i: int, switches: dict, override: dict, profiles: dict) -> Simulator:
+    _, speed, _, _, seed, hf = LANES[i]
+    lane = _lane(i, profiles)  # its profile and wind
+    sim = Simulator(preset(), switch_preset("physical", **switches), DT, profiles[seed])
+    sim.x = sim.equilibrium(speed, KAPPA, CANT)
+    if hf is not None:
+        sim.override(HF=hf)
+    if override:
+        sim.override(**override)
+    sim.s_m, sim.wind = lane.s_m, lane.wind
+    return sim
+
+
+@pytest.mark.parametrize("name", sorted(UNIFORM))
+def test_specialised_kernel_bit_identical_to_generic_and_scalar(name):
+    from railwind.physics.batched import GENERIC
+
+    switches, picks = UNIFORM[name]
+    profiles: dict = {}
+    make = [[_uniform_lane(i, switches, over, profiles) for i, over in picks] for _ in range(3)]
+    spec, generic, scalar = make
+    bs, bg = BatchSimulator(spec, threads=1), BatchSimulator(generic, threads=1, specialise=False)
+    speeds = [LANES[i][1] for i, _ in picks]
+    assert bs.switch_codes()[0] != GENERIC and bg.switch_codes() == [GENERIC]
+    statuses = set()
+    for n_steps, every in ((1200, 1), (1800, 5)):
+        cs_ = bs.advance(n_steps, speeds, KAPPA, CANT, record_every=every)
+        cg_ = bg.advance(n_steps, speeds, KAPPA, CANT, record_every=every)
+        for cs, cg, ss, sg, sc, v in zip(cs_, cg_, spec, generic, scalar, speeds, strict=True):
+            cc = sc.advance(n_steps, v, KAPPA, CANT, record_every=every)
+            _assert_same(cs, cc, ss, sc)
+            _assert_same(cg, cc, sg, sc)
+            statuses.add(cs.status)
+    if name == "default":  # every outcome inside one specialised block
+        assert {STATUS_OK, STATUS_DIVERGED, STATUS_DERAILED, STATUS_OVERTURNED} <= statuses
+        assert any(s.events[EV_LIFT_STEPS] > 0 for s in spec)
+
+
+def test_switch_code_is_generic_for_mixed_switches():
+    from railwind.physics.batched import GENERIC, SPEC_ROWS, SPEC_WEIGHT, switch_code
+
+    rows = np.zeros((len(SPEC_ROWS), 4))
+    assert switch_code(rows) == sum(SPEC_WEIGHT)  # every switch shared, value 0
+    rows[1, 2] = 2.0  # one lane's creep law differs: that digit reads the lanes' own rows
+    assert switch_code(rows) == sum(SPEC_WEIGHT) - SPEC_WEIGHT[1]
+    assert switch_code(np.arange(len(SPEC_ROWS) * 2.0).reshape(-1, 2)) == GENERIC

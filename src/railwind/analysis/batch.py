@@ -30,7 +30,7 @@ from typing import Any
 from railwind.analysis.case import Case, case_record, prepare_case, run_case
 from railwind.errors import ParameterError
 
-#: Cases per batch: one block of the kernel's :data:`~railwind.physics.batched.W` = 32 lanes (a
+#: Cases per batch: two blocks of the kernel's :data:`~railwind.physics.batched.W` = 16 lanes (a
 #: lane's cost is flat from one full block up on one thread; a batch's records, ~24 MB per
 #: 1000 m lane at 120 km/h, stay below 1 GB per worker).
 DEFAULT_BATCH_SIZE = 32

@@ -67,7 +67,7 @@ class Study:
 
 #: Help of ``--batch-size`` (sweep and risk).
 BATCH_HELP = (
-    "Cases of the same length per batched-kernel task (default 32, one kernel block; the same rows). "
+    "Cases of the same length per batched-kernel task (default 32, two kernel blocks; the same rows). "
     "1: each case on its own through the scalar kernel (the per-case path)."
 )
 

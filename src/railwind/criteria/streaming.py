@@ -42,6 +42,8 @@ __all__ = [
     "N_OUT",
     "IndexStream",
     "chunk_indices",
+    "chunk_indices_lanes",
+    "update_streams",
 ]
 
 # Output slots of :func:`chunk_indices`.
@@ -153,6 +155,111 @@ def chunk_indices(
     out[I_OVERTURN] = best_d
     out[I_LIFTED] = lifted
     out[I_N] = n
+
+
+@njit(cache=True, error_model="numpy")
+def chunk_indices_lanes(
+    wheel, first, lanes, n_rows, rp, rq, P_s, sign, min_frac, rings, rings_valid, states, need, outs
+):  # pragma: no cover
+    """:func:`chunk_indices` of several vehicles whose records are the lanes of one block-major
+    record, sample by sample across the vehicles (the record is read in memory order; a
+    vehicle's lane view of it spreads each sample over many cache lines).
+
+    ``wheel`` (n, rows, 8, W) holds the samples of lane ``lanes[j]`` of vehicle j at
+    ``wheel[:n_rows[j], :, :, lanes[j]]`` (``BatchSimulator``'s record); ``P_s`` (m,), ``rings`` and
+    ``rings_valid`` (m, w, 8), ``states`` (m, 2) and ``outs`` (m, N_OUT) are the per-vehicle
+    arguments of :func:`chunk_indices`. Per vehicle the same operations in the same order as
+    :func:`chunk_indices` (the same bits); the windows must be of one length w."""
+    m = lanes.shape[0]
+    w = rings.shape[1]
+    nan = math.nan
+    best = np.full((m, 4), nan)  # MA Q/P, Q/P, offload, |D|
+    lifted = np.zeros(m)
+    sums = np.zeros((m, 8))
+    cnts = np.zeros((m, 8))
+    for j in range(m):
+        for r in range(w):
+            for k in range(8):
+                if rings_valid[j, r, k] != 0.0:
+                    sums[j, k] += rings[j, r, k]
+                    cnts[j, k] += 1.0
+    for i in range(first, wheel.shape[0]):
+        for j in range(m):
+            if i >= n_rows[j]:
+                continue
+            v = lanes[j]
+            thr = min_frac * P_s[j]
+            pos = states[j, 1]
+            for k in range(8):
+                p = wheel[i, rp, k, v]
+                qd = -sign[k] * wheel[i, rq, k, v]
+                if qd < 0.0:
+                    qd = 0.0
+                valid = p >= thr and math.isfinite(qd)
+                if not p >= thr:
+                    lifted[j] = 1.0
+                qp = qd / p if valid else nan
+                if rings_valid[j, pos, k] != 0.0:
+                    sums[j, k] -= rings[j, pos, k]
+                    cnts[j, k] -= 1.0
+                if valid:
+                    rings[j, pos, k] = qp
+                    rings_valid[j, pos, k] = 1.0
+                    sums[j, k] += qp
+                    cnts[j, k] += 1.0
+                    if not qp <= best[j, 1]:
+                        best[j, 1] = qp
+                else:
+                    rings[j, pos, k] = 0.0
+                    rings_valid[j, pos, k] = 0.0
+                off = (P_s[j] - p) / P_s[j]
+                if not off <= best[j, 2] and off == off:
+                    best[j, 2] = off
+            states[j, 0] += 1
+            states[j, 1] = pos + 1 if pos + 1 < w else 0
+            if states[j, 0] >= w:
+                for k in range(8):
+                    if cnts[j, k] >= need:
+                        ma = sums[j, k] / cnts[j, k]
+                        if not ma <= best[j, 0]:
+                            best[j, 0] = ma
+            for q in range(4):
+                pl = wheel[i, rp, 2 * q, v]
+                pr = wheel[i, rp, 2 * q + 1, v]
+                tot = pl + pr
+                if tot > 0.0:
+                    d = abs(pl - pr) / tot
+                    if not d <= best[j, 3]:
+                        best[j, 3] = d
+    for j in range(m):
+        outs[j, I_QP_MA] = best[j, 0]
+        outs[j, I_QP_INST] = best[j, 1]
+        outs[j, I_OFFLOAD] = best[j, 2]
+        outs[j, I_OVERTURN] = best[j, 3]
+        outs[j, I_LIFTED] = lifted[j]
+        outs[j, I_N] = n_rows[j] - first
+
+
+def update_streams(
+    streams: list[IndexStream], wheel: np.ndarray, lanes: np.ndarray, n_rows: np.ndarray, first: int = 0
+) -> None:
+    """:meth:`IndexStream.update` of each stream on the first ``n_rows[j]`` samples of its lane
+    ``lanes[j]`` of a block-major record ``wheel`` (n, rows, 8, W) (:func:`chunk_indices_lanes`,
+    the same bits); each stream's ``out`` then holds its step maxima. The streams must share
+    the window length."""
+    w = streams[0].window
+    if any(s.window != w or s.need != streams[0].need for s in streams):
+        raise ValueError("update_streams: the streams must share one window length")
+    rings = np.stack([s.ring for s in streams])
+    valid = np.stack([s.ring_valid for s in streams])
+    states = np.stack([s.state for s in streams])
+    outs = np.empty((len(streams), N_OUT))
+    p_s = np.array([s.P_s_N for s in streams])
+    need = streams[0].need
+    args = (W_P, W_Q, p_s, _SIGN, MIN_LOAD_FRACTION, rings, valid, states, need, outs)
+    chunk_indices_lanes(wheel, first, lanes, n_rows, *args)
+    for j, s in enumerate(streams):
+        s.ring[:], s.ring_valid[:], s.state[:], s.out[:] = rings[j], valid[j], states[j], outs[j]
 
 
 class IndexStream:

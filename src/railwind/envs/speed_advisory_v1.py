@@ -643,16 +643,22 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         sim.wind_to = self._wind_side
         return StepPlan(v_run >= V_MIN_MS, v_run, kappa, cant, accel, v1, s0, t0, peak, clipped)
 
-    def _after_physics(self, plan: StepPlan, chunk: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+    def _after_physics(
+        self, plan: StepPlan, chunk: Any, streamed: bool = False
+    ) -> tuple[np.ndarray, float, bool, bool, dict]:
         """The control step after the physics: ``chunk`` is the result of
         ``self.sim.advance(n_substeps, plan.v_run, plan.kappa, plan.cant, record_state=False)``
-        (None when ``plan.integrate`` is False)."""
+        (None when ``plan.integrate`` is False); ``streamed``: the caller has already fed the
+        chunk's samples to the index stream (a vector env does it for many envs at once)."""
         sim, dt = self.sim, self.config["control_dt_s"]
         status = 0
         if plan.integrate:
             status = chunk.status
             self._last_wheel, self._last_aero = chunk.wheel[-1], chunk.aero[-1]
-            idx = self._stream.update(chunk.wheel, 1) if chunk.wheel.shape[0] > 1 else None
+            if chunk.wheel.shape[0] <= 1:
+                idx = None
+            else:
+                idx = self._stream.out if streamed else self._stream.update(chunk.wheel, 1)
             self._indices = self._finite_indices(idx, diverged=status == 1)
         else:
             # the last metres of a hold, on sheltered track: not integrated (below V_min the

@@ -6,9 +6,11 @@ vectorization_mode="vector_entry_point")`` builds a :class:`SpeedAdvisoryV1Vecto
 and steps them as the single env does, split in three: each env's Python "before physics"
 (speed command, track and wind inputs), one :class:`~railwind.physics.batched.BatchSimulator`
 call for all envs whose train is integrated this step (the kernel releases the GIL and runs its
-blocks of 32 vehicles on ``threads`` threads), and each env's "after physics" (index stream,
-cost, reward, observation). The batch lanes are bit-identical to ``Simulator.advance``, so every
-env of the vector gives the same bits as a single env with the same seed.
+blocks of :data:`~railwind.physics.batched.W` = 16 vehicles on ``threads`` threads), one pass
+of the envs' index streams over the kernel's record (``update_streams``), and each env's
+"after physics" (cost, reward, observation). The batch lanes are bit-identical to
+``Simulator.advance``, so every env of the vector gives the same bits as a single env with the
+same seed.
 
 **Autoreset.** Gymnasium 1.x ``NEXT_STEP`` by default (``metadata["autoreset_mode"]``): the step
 that ends an episode returns its last observation; the next ``step`` of that env ignores its
@@ -31,6 +33,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from railwind.criteria.streaming import update_streams
 from railwind.envs.speed_advisory_v1 import SpeedAdvisoryV1Env
 from railwind.errors import ParameterError
 from railwind.physics.batched import BatchSimulator, W
@@ -56,7 +59,7 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
     autoreset_mode : {"next_step", "same_step"} or gymnasium.vector.AutoresetMode
         Gymnasium's autoreset mode (default ``NEXT_STEP``).
     threads : int, optional
-        Kernel threads (default: the CPU count, at most one per block of 32 envs).
+        Kernel threads (default: the CPU count, at most one per block of 16 envs).
     render_mode : str, optional
         Each env's render mode; :meth:`render` returns a tuple of the envs' renders.
     **kwargs
@@ -172,7 +175,7 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
             if plans[i] is None:
                 infos = self._add_info(infos, reset_infos[i], i)
                 continue
-            obs, rew, term, trunc, info = env._after_physics(plans[i], chunks.get(i))
+            obs, rew, term, trunc, info = env._after_physics(plans[i], chunks.get(i), streamed=True)
             self._obs[i], self._rewards[i], self._terminations[i], self._truncations[i] = (
                 obs,
                 rew,
@@ -214,7 +217,26 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
             np.array([plans[i].cant for i in lanes]),
             record_state=False,
         )
+        self._stream(lanes, chunks)
         return dict(zip(lanes, chunks, strict=True))
+
+    def _stream(self, lanes: list[int], chunks: list[Any]) -> None:
+        """Feed each integrated env's samples (all but the first, which the last step fed) to
+        its index stream, block by block, reading the kernel's block-major record in memory
+        order (``update_streams``; the same bits as each env's ``IndexStream.update``)."""
+        rec = self._batch.record_wheel
+        by_block: dict[int, list[int]] = {}
+        for j, chunk in enumerate(chunks):
+            if chunk.wheel.shape[0] > 1:  # as SpeedAdvisoryV1Env._after_physics
+                by_block.setdefault(j // W, []).append(j)
+        for blk, js in by_block.items():
+            update_streams(
+                [self.envs[lanes[j]]._stream for j in js],
+                rec[blk],
+                np.array([j % W for j in js]),
+                np.array([chunks[j].wheel.shape[0] for j in js]),
+                first=1,
+            )
 
     def render(self) -> tuple[Any, ...] | None:
         """Each env's render (``render_mode`` of the constructor), as a tuple."""

@@ -37,8 +37,9 @@ import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
+import numba
 import numpy as np
-from numba import njit
+from numba import literally, njit
 
 from railwind.errors import ParameterError
 
@@ -101,11 +102,14 @@ JIT_BATCH = dict(JIT_NO_RC, nogil=True)
 # r * W + v. With W a compile-time constant every access of a loop is a constant offset from
 # one base pointer, so LLVM proves the rows independent and vectorises without runtime alias
 # checks (with a (rows, n) array of run-time stride it gave up: too many checks).
-# 32 lanes: with 8, LLVM fully unrolled the short lane loops and then left them scalar (numba runs
-# no SLP vectoriser), so only some loops vectorised; 32 measured 1.4x faster per vehicle-step than
-# 8 (the outcome rules 4x), 16 in between. A batch is padded to whole blocks (padding lanes are
-# computed too), so batches of a multiple of 32 use the kernel fully.
-W = 32
+# 16 lanes: with 8, LLVM fully unrolled the short lane loops and then left them scalar (numba runs
+# no SLP vectoriser), so only some loops vectorised. 16 against 32: a 32-lane block's arena
+# (~110 KB) streams from L2 on every pass of the derivative, a 16-lane block's rows that one
+# derivative touches (~45 KB) nearly fit in L1; measured 1.11x faster per vehicle-step
+# (interleaved, 32 lanes, 0.875 against 0.974 us; an arena-wide lane loop fused over all units
+# measured in between, 0.918 us, and compiled 4x slower). A batch is padded to whole blocks
+# (padding lanes are computed too), so batches of a multiple of 16 use the kernel fully.
+W = 16
 # Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
 # generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
 R_XS = 0
@@ -148,6 +152,37 @@ N_RAIL = 8  # rail values per wheelset: y_rL, y_rR, z_rL, z_rR and their slopes
 # Acceleration guard of each rate row (angles have a 10x larger bound, integrator.state_is_sane).
 _ACC_LIMIT = np.where(IS_ANGLE, 10.0 * DIVERGED_ACC, DIVERGED_ACC)
 
+# Specialised kernels. The kernels take a *switch code* ``spec``, a compile-time constant
+# (numba ``literally``: one compiled kernel per code, cached on disk like the others): digit k
+# (base 4, weight SPEC_WEIGHT[k]) of the code is 0 where the lanes' own switch row SPEC_ROWS[k]
+# is read (the generic kernel: code 0, every branch of every lane as selects) or 1 + the value
+# that all lanes of the block share. A shared value is a constant, so the branches it decides
+# fold away in LLVM: the taken path is the same IEEE operations as in the generic kernel and
+# the scalar kernel (the same bits), the others vanish (Hertz or linear normal contact, one
+# creep law of three and its square roots and divisions, flange, P-delta, bump stop, wind mode).
+SPEC_ROWS = (prm.S_CONTACT, prm.S_CREEP, prm.S_FLANGE, prm.S_GYRO, prm.S_PDELTA, prm.S_BUMP, prm.S_WINDMODE)
+SPEC_WEIGHT = tuple(4**k for k in range(len(SPEC_ROWS)))
+SP_CONTACT, SP_CREEP, SP_FLANGE, SP_GYRO, SP_PDELTA, SP_BUMP, SP_WINDMODE = SPEC_WEIGHT
+GENERIC = 0
+
+
+def switch_code(switch_rows: np.ndarray) -> int:
+    """The switch code of a block whose lanes have the packed switch values ``switch_rows``
+    (len(SPEC_ROWS), lanes): a digit 1 + the value where all lanes agree, 0 where they differ."""
+    code = 0
+    for k, row in enumerate(switch_rows):
+        if np.all(row == row[0]) and row[0] in (0.0, 1.0, 2.0):
+            code += SPEC_WEIGHT[k] * (int(row[0]) + 1)
+    return code
+
+
+@njit(**JIT_INLINE)
+def _switch(a, v, spec, weight, row):
+    """The switch value of lane ``v`` in packed row ``row``: the constant of the code's digit
+    ``weight`` if it has one, else the lane's own (a float, as packed)."""
+    d = (spec // weight) % 4
+    return a[ix(R_P + row, v)] if d == 0 else float(d - 1)
+
 
 @njit(**JIT_INLINE)
 def ix(row, v):
@@ -156,12 +191,13 @@ def ix(row, v):
 
 
 @njit(**JIT_BATCH)
-def batch_aero(a, lane0, wind_along, wind_vert, tab):
+def batch_aero(a, lane0, wind_along, wind_vert, tab, spec):
     """equations.wind_sample and aero_loads for every lane at its time (row L_T), split into
     vectorised loops (interpolation, dynamic pressure, table interpolation) around a scalar
     loop with the scalar libm ``atan2``; the same operations as the scalar kernel.
 
     Scratch: the rows A_FD, A_FL, A_MOV hold v_x, v_y, q until the loads overwrite them."""
+    literally(spec)
     for v in range(W):
         u_t = (a[ix(L_T, v)] - a[ix(L_WIND_T0, v)]) / a[ix(L_WIND_DT, v)]
         nw = int(a[ix(L_WIND_N, v)])
@@ -185,12 +221,12 @@ def batch_aero(a, lane0, wind_along, wind_vert, tab):
         vy = ua * a[ix(R_CC + CC_SIN, v)]
         q_rel = 0.5 * rho * (vx * vx + vy * vy + uv * uv)
         q_paper = 0.5 * rho * (ua * ua + uv * uv)
-        paper = int(a[ix(R_P + prm.S_WINDMODE, v)]) == WIND_PAPER
+        paper = int(_switch(a, v, spec, SP_WINDMODE, prm.S_WINDMODE)) == WIND_PAPER
         a[ix(R_AER + A_WIND, v)] = ua
         a[ix(R_AER + A_FD, v)], a[ix(R_AER + A_FL, v)] = vx, vy
         a[ix(R_AER + A_MOV, v)] = q_paper if paper else q_rel
     for v in range(W):  # atan2 does not vectorise without a vector libm: scalar, the scalar libm
-        if int(a[ix(R_P + prm.S_WINDMODE, v)]) == WIND_PAPER:
+        if int(_switch(a, v, spec, SP_WINDMODE, prm.S_WINDMODE)) == WIND_PAPER:
             yaw = a[ix(R_CC + CC_THETA, v)] * _DEG
         else:
             yaw = math.atan2(a[ix(R_AER + A_FL, v)], -a[ix(R_AER + A_FD, v)]) * _DEG
@@ -268,7 +304,7 @@ def _rails(irr, pi, nn, s0, ds, s):
 
 
 @njit(**JIT_BATCH)
-def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
+def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab, spec):
     """Rail irregularities under every wheelset and the aerodynamic loads of each lane of the
     block arena ``a`` at its time (row L_T); both depend on time only. ``lane0`` is the block's
     first lane in the (n, Mw) wind arrays.
@@ -276,6 +312,7 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
     The rails are looked up lane by lane (scalar loads from a node-major copy): vectorised
     across lanes the lookups are 20 gathers per wheelset, and that version measured about 3x
     slower here (150 against 45 ns per lane and evaluation, same load) than this one."""
+    literally(spec)
     for v in range(W):
         nn = int(a[ix(L_IRR_N, v)])
         pi = int(a[ix(L_IRR_IDX, v)])
@@ -289,7 +326,7 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab):
             r = R_RAIL + N_RAIL * iw
             for c in range(N_RAIL):
                 a[ix(r + c, v)] = rail[c]
-    batch_aero(a, lane0, wind_along, wind_vert, aero_tab)
+    batch_aero(a, lane0, wind_along, wind_vert, aero_tab, spec)
 
 
 @njit(**JIT_INLINE)
@@ -329,9 +366,10 @@ def _wheelset(a, b, v):
 
 
 @njit(**JIT_BATCH)
-def batch_suspension(a):
+def batch_suspension(a, spec):
     """Zero the generalised forces and add the primary and secondary units and the bump stops,
     in the order of :func:`railwind.physics.equations.rhs_core` (the same sums, the same bits)."""
+    literally(spec)
     for r in range(dofs.N_DOF):
         for v in range(W):
             a[ix(R_GF + r, v)] = 0.0
@@ -353,6 +391,7 @@ def batch_suspension(a):
                     (0.0, sg * dp, 0.0),
                     (s_j * a[ix(R_P + prm.P_LW, v)], sg * dp, -a[ix(R_P + prm.P_HTP, v)]),
                     PRIMARY_UNIT,
+                    spec,
                 )
                 g = R_GF + b
                 a[ix(g + dofs.WY, v)] += fy
@@ -375,6 +414,7 @@ def batch_suspension(a):
                     (0.0, sg * ds, a[ix(R_P + prm.P_HTS, v)]),
                     (s_i * a[ix(R_P + prm.P_LC, v)], sg * ds, -a[ix(R_P + prm.P_HCS, v)]),
                     SECONDARY_UNIT,
+                    spec,
                 )
                 g = R_GF + it
                 a[ix(g + dofs.BY, v)] += fy
@@ -384,7 +424,7 @@ def batch_suspension(a):
                 a[ix(g + dofs.BPSI, v)] += ma_z
                 _add_to_upper(a, R_GF + dofs.C0, v, fy, fz, mb_x, mb_y, mb_z)
         for v in range(W):
-            _bump_stop_lane(a, it, s_i, v)
+            _bump_stop_lane(a, it, s_i, v, spec)
 
 
 #: parameter rows of a suspension unit: stiffness x, y, z, damping x, y, z, static length
@@ -393,7 +433,7 @@ SECONDARY_UNIT = (prm.P_KSX, prm.P_KSY, prm.P_KSZ, prm.P_CSX, prm.P_CSY, prm.P_C
 
 
 @njit(**JIT_INLINE)
-def _unit_lane(a, v, lower, upper, pa, pb, rows):
+def _unit_lane(a, v, lower, upper, pa, pb, rows, spec):
     """equations.unit_loads of one suspension unit of lane ``v``, its parameters read from the
     arena rows ``rows`` (:data:`PRIMARY_UNIT` or :data:`SECONDARY_UNIT`)."""
     k = (
@@ -405,9 +445,8 @@ def _unit_lane(a, v, lower, upper, pa, pb, rows):
         a[ix(R_P + rows[5], v)],
     )
     kappa = a[ix(R_CC + CC_KAPPA, v)]
-    return unit_loads(
-        lower, upper, pa, pb, k, a[ix(R_P + rows[6], v)], kappa, a[ix(R_P + prm.S_PDELTA, v)] != 0.0
-    )
+    pdelta = _switch(a, v, spec, SP_PDELTA, prm.S_PDELTA) != 0.0
+    return unit_loads(lower, upper, pa, pb, k, a[ix(R_P + rows[6], v)], kappa, pdelta)
 
 
 @njit(**JIT_INLINE)
@@ -421,7 +460,7 @@ def _add_to_upper(a, g, v, fy, fz, mb_x, mb_y, mb_z):
 
 
 @njit(**JIT_INLINE)
-def _bump_stop_lane(a, it, s_i, v):
+def _bump_stop_lane(a, it, s_i, v, spec):
     """equations._add_bump_stop for lane ``v``, branch-free: a lane without a bump stop or
     inside the dead band keeps its sums untouched (not even + 0.0, which turns -0.0 into 0.0)."""
     hts, hcs, lc, kappa = (
@@ -434,7 +473,7 @@ def _bump_stop_lane(a, it, s_i, v):
     _, dty, _ = _point(bt[0], bt[1], bt[2], bt[3], bt[4], 0.0, 0.0, hts, kappa)
     _, dcy, _ = _point(bc[0], bc[1], bc[2], bc[3], bc[4], s_i * lc, 0.0, -hcs, kappa)
     f = bump_stop_force(dty, dcy, a[ix(R_P + prm.P_BS_GAP, v)], a[ix(R_P + prm.P_BS_K, v)])
-    on = (a[ix(R_P + prm.S_BUMP, v)] != 0.0) & (f != 0.0)
+    on = (_switch(a, v, spec, SP_BUMP, prm.S_BUMP) != 0.0) & (f != 0.0)
     gt, gc = R_GF + it, R_GF + dofs.C0
     g0, g1, g2 = a[ix(gt + dofs.BY, v)], a[ix(gt + dofs.BPHI, v)], a[ix(gc + dofs.BY, v)]
     g3, g4 = a[ix(gc + dofs.BPHI, v)], a[ix(gc + dofs.BPSI, v)]
@@ -470,86 +509,101 @@ def _contact_params(a, v):
 
 
 @njit(**JIT_BATCH)
-def batch_contact(a):
+def batch_contact(a, spec):
     """Add the wheel-rail loads of every wheelset and write the wheel quantities of each lane,
-    as the contact loop of equations.rhs_core."""
+    as the contact loop of equations.rhs_core (:func:`batch_derivative` runs the same lane
+    bodies fused with the suspension)."""
+    literally(spec)
     for iw in range(4):
-        b = dofs.W0 + 4 * iw
-        r = R_RAIL + N_RAIL * iw
-        k = 2 * iw
         for v in range(W):
-            x, xd = R_X + b, R_X + dofs.N_DOF + b
-            q = (
-                a[ix(x + dofs.WY, v)],
-                a[ix(x + dofs.WZ, v)],
-                a[ix(x + dofs.WPHI, v)],
-                a[ix(x + dofs.WPSI, v)],
-                a[ix(xd + dofs.WY, v)],
-                a[ix(xd + dofs.WZ, v)],
-                a[ix(xd + dofs.WPHI, v)],
-                a[ix(xd + dofs.WPSI, v)],
-            )
-            rail = (
-                a[ix(r, v)],
-                a[ix(r + 1, v)],
-                a[ix(r + 2, v)],
-                a[ix(r + 3, v)],
-                a[ix(r + 4, v)],
-                a[ix(r + 5, v)],
-                a[ix(r + 6, v)],
-                a[ix(r + 7, v)],
-            )
-            c = R_CC
-            kin = (
-                a[ix(c + CC_V, v)],
-                a[ix(c + CC_KAPPA, v)],
-                a[ix(c + CC_INV_V, v)],
-                a[ix(c + CC_INV_R0, v)],
-                a[ix(c + CC_LAM_R0, v)],
-                a[ix(c + CC_PS_KRZ, v)],
-            )
-            g_y, g_z, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr = wheelset_loads(
-                q,
-                rail,
-                kin,
-                _contact_params(a, v),
-                int(a[ix(R_P + prm.S_CONTACT, v)]),
-                int(a[ix(R_P + prm.S_CREEP, v)]),
-                a[ix(R_P + prm.S_FLANGE, v)] != 0.0,
-                a[ix(R_P + prm.S_GYRO, v)] != 0.0,
-            )
-            wh = R_WHEEL + k
-            a[ix(wh + 8 * W_N, v)], a[ix(wh + 8 * W_N + 1, v)] = nl, nr
-            a[ix(wh + 8 * W_LIFT, v)], a[ix(wh + 8 * W_LIFT + 1, v)] = lift_l, lift_r
-            a[ix(wh + 8 * W_P, v)], a[ix(wh + 8 * W_P + 1, v)] = pl, pr
-            a[ix(wh + 8 * W_Q, v)], a[ix(wh + 8 * W_Q + 1, v)] = ql, qr
-            a[ix(wh + 8 * W_FLANGE, v)], a[ix(wh + 8 * W_FLANGE + 1, v)] = ffl, ffr
-            mw = a[ix(R_P + prm.P_MW, v)]
-            g = R_GF + b
-            a[ix(g + dofs.WY, v)] += g_y + mw * a[ix(c + CC_ANC, v)]
-            a[ix(g + dofs.WZ, v)] += g_z - mw * a[ix(c + CC_GN, v)]
-            a[ix(g + dofs.WPHI, v)] += g_phi
-            a[ix(g + dofs.WPSI, v)] += g_psi
+            _wheelset_contact_lane(a, v, iw, spec)
+
+
+@njit(**JIT_INLINE)
+def _wheelset_contact_lane(a, v, iw, spec):
+    """The wheel-rail loads of wheelset ``iw`` of lane ``v``."""
+    b = dofs.W0 + 4 * iw
+    r = R_RAIL + N_RAIL * iw
+    k = 2 * iw
+    x, xd = R_X + b, R_X + dofs.N_DOF + b
+    q = (
+        a[ix(x + dofs.WY, v)],
+        a[ix(x + dofs.WZ, v)],
+        a[ix(x + dofs.WPHI, v)],
+        a[ix(x + dofs.WPSI, v)],
+        a[ix(xd + dofs.WY, v)],
+        a[ix(xd + dofs.WZ, v)],
+        a[ix(xd + dofs.WPHI, v)],
+        a[ix(xd + dofs.WPSI, v)],
+    )
+    rail = (
+        a[ix(r, v)],
+        a[ix(r + 1, v)],
+        a[ix(r + 2, v)],
+        a[ix(r + 3, v)],
+        a[ix(r + 4, v)],
+        a[ix(r + 5, v)],
+        a[ix(r + 6, v)],
+        a[ix(r + 7, v)],
+    )
+    c = R_CC
+    kin = (
+        a[ix(c + CC_V, v)],
+        a[ix(c + CC_KAPPA, v)],
+        a[ix(c + CC_INV_V, v)],
+        a[ix(c + CC_INV_R0, v)],
+        a[ix(c + CC_LAM_R0, v)],
+        a[ix(c + CC_PS_KRZ, v)],
+    )
+    g_y, g_z, g_phi, g_psi, nl, nr, lift_l, lift_r, pl, pr, ql, qr, ffl, ffr = wheelset_loads(
+        q,
+        rail,
+        kin,
+        _contact_params(a, v),
+        int(_switch(a, v, spec, SP_CONTACT, prm.S_CONTACT)),
+        int(_switch(a, v, spec, SP_CREEP, prm.S_CREEP)),
+        _switch(a, v, spec, SP_FLANGE, prm.S_FLANGE) != 0.0,
+        _switch(a, v, spec, SP_GYRO, prm.S_GYRO) != 0.0,
+    )
+    wh = R_WHEEL + k
+    a[ix(wh + 8 * W_N, v)], a[ix(wh + 8 * W_N + 1, v)] = nl, nr
+    a[ix(wh + 8 * W_LIFT, v)], a[ix(wh + 8 * W_LIFT + 1, v)] = lift_l, lift_r
+    a[ix(wh + 8 * W_P, v)], a[ix(wh + 8 * W_P + 1, v)] = pl, pr
+    a[ix(wh + 8 * W_Q, v)], a[ix(wh + 8 * W_Q + 1, v)] = ql, qr
+    a[ix(wh + 8 * W_FLANGE, v)], a[ix(wh + 8 * W_FLANGE + 1, v)] = ffl, ffr
+    mw = a[ix(R_P + prm.P_MW, v)]
+    g = R_GF + b
+    a[ix(g + dofs.WY, v)] += g_y + mw * a[ix(c + CC_ANC, v)]
+    a[ix(g + dofs.WZ, v)] += g_z - mw * a[ix(c + CC_GN, v)]
+    a[ix(g + dofs.WPHI, v)] += g_phi
+    a[ix(g + dofs.WPSI, v)] += g_psi
+
+
+@njit(**JIT_INLINE)
+def _body_loads_lane(a, v):
+    """Gravity and curving on the bogies and the car, and the wind loads on the car."""
+    mt = a[ix(R_P + prm.P_MT, v)]
+    g0, g1 = R_GF + dofs.T0, R_GF + dofs.T0 + 5
+    a[ix(g0 + dofs.BY, v)] += mt * a[ix(R_CC + CC_ANC, v)]
+    a[ix(g0 + dofs.BZ, v)] -= mt * a[ix(R_CC + CC_GN, v)]
+    a[ix(g1 + dofs.BY, v)] += mt * a[ix(R_CC + CC_ANC, v)]
+    a[ix(g1 + dofs.BZ, v)] -= mt * a[ix(R_CC + CC_GN, v)]
+    g = R_GF + dofs.C0
+    mc = a[ix(R_P + prm.P_MC, v)]
+    a[ix(g + dofs.BY, v)] += mc * a[ix(R_CC + CC_ANC, v)] + a[ix(R_AER + A_FD, v)]
+    a[ix(g + dofs.BZ, v)] += -mc * a[ix(R_CC + CC_GN, v)] + a[ix(R_AER + A_FL, v)]
+    a[ix(g + dofs.BPHI, v)] -= a[ix(R_AER + A_MOV, v)]
 
 
 @njit(**JIT_BATCH)
-def batch_derivative(a):
+def batch_derivative(a, spec):
     """dx = f(t, x) of every lane of the block (equations.rhs_core): rows R_X -> R_DX, with the
     rail and wind inputs of :func:`batch_inputs`; writes the wheel quantities."""
-    batch_suspension(a)
-    batch_contact(a)
-    for ib in range(2):
-        g = R_GF + dofs.T0 + 5 * ib
-        for v in range(W):
-            mt = a[ix(R_P + prm.P_MT, v)]
-            a[ix(g + dofs.BY, v)] += mt * a[ix(R_CC + CC_ANC, v)]
-            a[ix(g + dofs.BZ, v)] -= mt * a[ix(R_CC + CC_GN, v)]
-    g = R_GF + dofs.C0
+    literally(spec)
+    batch_suspension(a, spec)
+    batch_contact(a, spec)
     for v in range(W):
-        mc = a[ix(R_P + prm.P_MC, v)]
-        a[ix(g + dofs.BY, v)] += mc * a[ix(R_CC + CC_ANC, v)] + a[ix(R_AER + A_FD, v)]
-        a[ix(g + dofs.BZ, v)] += -mc * a[ix(R_CC + CC_GN, v)] + a[ix(R_AER + A_FL, v)]
-        a[ix(g + dofs.BPHI, v)] -= a[ix(R_AER + A_MOV, v)]
+        _body_loads_lane(a, v)
     for i in range(dofs.N_DOF):
         for v in range(W):
             a[ix(R_DX + i, v)] = a[ix(R_X + dofs.N_DOF + i, v)]
@@ -559,8 +613,8 @@ def batch_derivative(a):
 @njit(**JIT_BATCH)
 def batch_check(a, dt):
     """:func:`railwind.physics.integrator.check_outcome` for every active lane on the state
-    R_XS with derivative R_DX (its first stage): the same rules, lift timers and event updates; writes the lane's
-    status row (active lanes only)."""
+    R_XS with derivative R_DX (its first stage): the same rules, lift timers and event
+    updates; writes the lane's status row (active lanes only)."""
     for v in range(W):
         a[ix(L_SANE, v)] = 1.0
     for i in range(dofs.N_STATE):  # the divergence guards, vectorised across lanes
@@ -707,6 +761,7 @@ def rk4_batch(
     out_aero,
     steps,
     rows,
+    spec,
 ):
     """Advance every lane of blocks ``blk0 .. blk1 - 1`` of ``arena`` (n_blocks, N_ROWS * W) by
     up to ``n_steps`` RK4 steps of ``dt`` [s].
@@ -718,6 +773,7 @@ def rk4_batch(
     in the arena's layout (:func:`_record`). Writes each lane's status (arena
     row L_STATUS), ``steps`` done and ``rows`` written.
     """
+    literally(spec)
     h2 = 0.5 * dt
     for blk in range(blk0, blk1):
         a = arena[blk]
@@ -726,8 +782,8 @@ def rk4_batch(
         for step in range(n_steps + 1):
             _set_times(a, step, dt, 0.0)
             if step == 0 or not _times_repeat(a):  # else the last stage's inputs are these
-                batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
-            batch_derivative(a)
+                batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)
+            batch_derivative(a, spec)
             batch_check(a, dt)
             if step % record_every == 0:
                 _record(a, blk, step // record_every, record_state, out_x, out_wheel, out_aero)
@@ -745,16 +801,16 @@ def rk4_batch(
             if n_active == 0 or step == n_steps:
                 break
             _set_times(a, step, dt, h2)
-            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)  # both mid stages
+            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)  # both mid stages
             _next_stage(a, True, 1.0, h2)
-            batch_derivative(a)
+            batch_derivative(a, spec)
             _next_stage(a, False, 2.0, h2)
-            batch_derivative(a)
+            batch_derivative(a, spec)
             _set_times(a, step, dt, dt)
             _copy_rows(a, L_TPREV, L_T, 1)
-            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab)
+            batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)
             _next_stage(a, False, 2.0, dt)
-            batch_derivative(a)
+            batch_derivative(a, spec)
             _rk4_update(a, dt)
 
 
@@ -814,9 +870,15 @@ class BatchSimulator:
     threads : int, optional
         Worker threads (default: the number of CPUs, at most the number of blocks). The kernel
         releases the GIL; no numba parallel layer is involved, so ``fork`` stays safe.
+    specialise : bool, optional
+        Run each block whose vehicles share their model switches on a kernel compiled for
+        those switches (default; :func:`switch_code`), the others on the generic kernel.
+        Both give the same bits; False runs every block on the generic kernel.
     """
 
-    def __init__(self, sims: Sequence[Simulator], *, threads: int | None = None) -> None:
+    def __init__(
+        self, sims: Sequence[Simulator], *, threads: int | None = None, specialise: bool = True
+    ) -> None:
         sims = list(sims)
         if not sims:
             raise ParameterError("sims must hold at least one Simulator")
@@ -834,6 +896,8 @@ class BatchSimulator:
         self._wind_keys: list[tuple] = []
         self._irr: np.ndarray | None = None
         self._slots: dict[int, tuple[int, object]] = {}
+        self.specialise = bool(specialise)
+        self.record_wheel: np.ndarray | None = None
 
     def _check(self, sims: list[Simulator]) -> None:
         for i, s in enumerate(sims):
@@ -947,7 +1011,13 @@ class BatchSimulator:
     ) -> list[Chunk]:
         """Integrate ``n_steps`` RK4 steps of every vehicle at its constant speed [m/s],
         curvature [1/m] and cant [rad] (scalars or one value per vehicle); return one
-        :class:`~railwind.physics.simulator.Chunk` per vehicle, as ``Simulator.advance`` does."""
+        :class:`~railwind.physics.simulator.Chunk` per vehicle, as ``Simulator.advance`` does.
+
+        The chunks' records are strided views of the kernel's block-major record (the same
+        values), which stays available as :attr:`record_wheel` (n_blocks, rows, 5, 8, W) until
+        the next call: vehicle j's samples are ``record_wheel[j // W, :, :, :, j % W]``. A
+        consumer that reads every vehicle's record sample by sample reads it there in memory
+        order (``railwind.criteria.streaming.update_streams``)."""
         n, n_lanes = len(self.sims), self.n_blocks * W
         per_lane = []
         for a in (speed_ms, kappa_1m, cant_rad):
@@ -988,20 +1058,30 @@ class BatchSimulator:
             steps,
             nrec,
         )
+        kernels = [(_kernel(self._arena, args, code), code) for code in self.switch_codes()]
         cuts = np.linspace(0, self.n_blocks, self.threads + 1).round().astype(int)
         if self.threads == 1:
-            rk4_batch(self._arena, 0, self.n_blocks, *args)
+            _run_blocks(self._arena, 0, self.n_blocks, kernels, args)
         else:
             jobs = [
-                _pool(self.threads).submit(rk4_batch, self._arena, int(b0), int(b1), *args)
+                _pool(self.threads).submit(_run_blocks, self._arena, int(b0), int(b1), kernels, args)
                 for b0, b1 in zip(cuts[:-1], cuts[1:], strict=True)
                 if b1 > b0
             ]
             for job in jobs:
                 job.result()
+        self.record_wheel = out_wheel.reshape(self.n_blocks, rows, N_WHEEL_ROWS, 8, W)
         return self._unpack(
             n_steps, speed, record_every, record_state, out_x, out_wheel, out_aero, steps, nrec
         )
+
+    def switch_codes(self) -> list[int]:
+        """The switch code of each block's kernel (:func:`switch_code`; 0, the generic kernel,
+        for all blocks without ``specialise``), from the packed parameters."""
+        if not self.specialise:
+            return [GENERIC] * self.n_blocks
+        rows = [R_P + r for r in SPEC_ROWS]
+        return [switch_code(a.reshape(N_ROWS, W)[rows]) for a in self._arena]
 
     def _unpack(
         self, n_steps, speed, record_every, record_state, out_x, out_wheel, out_aero, steps, nrec
@@ -1030,14 +1110,43 @@ class BatchSimulator:
         return chunks
 
 
-def packed_instruction_counts(stage) -> dict[str, int]:
+def _kernel(arena: np.ndarray, args: tuple, code: int):
+    """The compiled rk4_batch for switch code ``code`` and these argument types (loaded from
+    numba's cache or compiled once per process), called directly: a call through the
+    dispatcher would first try, and fail, to type the kernel with a non-literal code, some
+    milliseconds per call."""
+    key = (code, *(numba.typeof(x) for x in args))
+    fn = _KERNELS.get(key)
+    if fn is None:
+        sig = (numba.typeof(arena), numba.int64, numba.int64, *key[1:], numba.types.literal(code))
+        fn = _KERNELS[key] = rk4_batch.compile(sig)
+    return fn
+
+
+_KERNELS: dict[tuple, object] = {}
+
+
+def _run_blocks(arena: np.ndarray, b0: int, b1: int, kernels: list, args: tuple) -> None:
+    """rk4_batch over blocks ``b0 .. b1 - 1``, one call per run of blocks with the same kernel."""
+    start = b0
+    for b in range(b0 + 1, b1 + 1):
+        if b == b1 or kernels[b] != kernels[start]:
+            fn, code = kernels[start]
+            fn(arena, start, b, *args, code)
+            start = b
+
+
+def packed_instruction_counts(stage, spec: int = GENERIC) -> dict[str, int]:
     """Vector instruction counts of a fresh (uncached) compile of a block stage such as
     :func:`batch_contact`: packed double arithmetic on ``ymm``/``zmm`` registers (across
     lanes) against scalar double arithmetic. For the tests and the benchmark."""
     import re
 
     fresh = njit(**dict(JIT_BATCH, cache=False))(stage.py_func)
-    fresh(np.ones(N_ROWS * W))
+    import inspect
+
+    takes_spec = "spec" in inspect.signature(stage.py_func).parameters
+    fresh(np.ones(N_ROWS * W), *((spec,) if takes_spec else ()))
     asm = next(iter(fresh.inspect_asm().values()))
     arith = r"(?:add|sub|mul|div|sqrt|min|max|fmadd\w*)"
     return {
