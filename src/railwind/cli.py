@@ -41,7 +41,10 @@ def simulate(
     gust: Annotated[
         list[str] | None,
         typer.Option(
-            help="A Chinese-hat gust on the seed's turbulence (as railwind stress prints it); repeatable.",
+            help=(
+                "A Chinese-hat gust on the run's wind (the seed's turbulence, or the steady mean"
+                " wind with --no-turbulence), as railwind stress prints it; repeatable."
+            ),
         ),
     ] = None,
     turbulence_index: Annotated[int, typer.Option(help="With --gust: alternative turbulence k.")] = 0,
