@@ -308,14 +308,15 @@ def _mirror_run(direction: str, wind_deg: float) -> list[dict]:
         anemometer_noise_ms=0.0,
     )
     env.reset(seed=0)
-    return [env.step([0.1])[4] for _ in range(20)]
+    steps = [env.step([0.1]) for _ in range(20)]
+    return [{**info, "step_reward": reward} for _, reward, _, _, info in steps]
 
 
 def test_left_and_right_curves_are_mirror_images():
     right, left = _mirror_run("right", 60.0), _mirror_run("left", -60.0)
     for a, b in zip(right, left, strict=True):
         assert a["wind_side"] == -b["wind_side"] and a["wind_angle_deg"] == b["wind_angle_deg"]
-        for key in ("derailment_quotient", "offload_factor", "overturn_factor", "reward"):
+        for key in ("derailment_quotient", "offload_factor", "overturn_factor", "step_reward"):
             assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12)
 
 

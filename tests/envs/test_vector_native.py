@@ -162,7 +162,7 @@ def test_bad_arguments():
     with pytest.raises(ParameterError, match="threads"):
         SpeedAdvisoryV1VectorEnv(1, threads=0)
     with pytest.raises(ParameterError, match="autoreset_mode"):
-        SpeedAdvisoryV1VectorEnv(1, autoreset_mode="disabled")
+        SpeedAdvisoryV1VectorEnv(1, autoreset_mode="sometimes")
 
 
 def test_sb3_adapter_ppo_smoke():

@@ -412,11 +412,11 @@ class AdversarialWindEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         gust_info = self.game.apply(action, self.train_env)
         train_action = self._policy(self._inner_obs, self.train_env)
-        obs, _, terminated, truncated, info = self.train_env.step(train_action)
+        obs, train_reward, terminated, truncated, info = self.train_env.step(train_action)
         self._inner_obs = None if (terminated or truncated) else obs
         terms = self.game.reward(info, terminated, self.train_env.config["cost_limit"])
         reward = _sum_terms(terms)
-        info = {**info, **gust_info, **terms, "train_reward": info["reward"], "reward": reward}
+        info = {**info, **gust_info, **terms, "train_reward": train_reward}
         return self.game.observation(obs), reward, terminated, truncated, info
 
     def render(self) -> str | np.ndarray | None:
@@ -466,11 +466,11 @@ class AdversarialWindWrapper(gym.Wrapper):
             raise gym.error.ResetNeeded("call reset() before step()")
         inner = self.env.unwrapped
         gust_info = self.game.apply(action, inner)
-        obs, _, terminated, truncated, info = self.env.step(self._policy(self._inner_obs, inner))
+        obs, train_reward, terminated, truncated, info = self.env.step(self._policy(self._inner_obs, inner))
         self._inner_obs = None if (terminated or truncated) else obs
         terms = self.game.reward(info, terminated, inner.config["cost_limit"])
         reward = _sum_terms(terms)
-        info = {**info, **gust_info, **terms, "train_reward": info["reward"], "reward": reward}
+        info = {**info, **gust_info, **terms, "train_reward": train_reward}
         return self.game.observation(obs), reward, terminated, truncated, info
 
 

@@ -354,7 +354,6 @@ class AdversarialWindV1Env(gym.Env):
             "worst_index": run["worst_index"],
             "baseline_index": base,
             "gusts": [{**g.to_dict(), "feature": self.config["gust_feature"]} for g in gusts],
-            "reward": reward,
         }
         obs = np.zeros(self.observation_space.shape, dtype=np.float32)
         return obs, float(reward), True, False, info

@@ -628,7 +628,7 @@ class SpeedAdvisoryEnv(gym.Env):
         # the step keys too, zero, so every info dict has the same keys (vector envs merge them)
         info.update(dict.fromkeys(REWARD_TERMS, 0.0))
         info.update(dict.fromkeys(COST_TERMS, 0.0))
-        info.update(cost=0.0, action_clipped=False, reward=0.0)
+        info.update(cost=0.0, action_clipped=False)
         return obs, info
 
     # ------------------------------------------------------------------ stepping
@@ -678,7 +678,7 @@ class SpeedAdvisoryEnv(gym.Env):
         info = self._info()
         info.update(terms)
         info.update(zip(COST_TERMS, costs, strict=True))
-        info.update(cost=cost, action_clipped=clipped, reward=reward)
+        info.update(cost=cost, action_clipped=clipped)
         return obs, float(reward), terminated, truncated, info
 
     def _advance_train(self, u: float) -> tuple[float, float, float, float, float, int]:

@@ -538,7 +538,7 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         info.update(dict.fromkeys(V1_REWARD_TERMS, 0.0))
         info.update(dict.fromkeys(COST_TERMS, 0.0))
         info.update({f"margin_{k}": v for k, v in self._margins().items()})
-        info.update(cost=0.0, action_clipped=False, reward=0.0)
+        info.update(cost=0.0, action_clipped=False)
         return obs, info
 
     def _start(self, c: dict[str, Any], profile: Any) -> None:

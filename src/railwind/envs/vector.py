@@ -16,6 +16,9 @@ action, resets it and returns the reset observation with reward 0 and terminated
 False (as :class:`gymnasium.vector.SyncVectorEnv`). ``autoreset_mode="same_step"`` resets in the
 step that ends the episode and puts the last observation and info in ``info["final_obs"]`` and
 ``info["final_info"]`` (used by the SB3 adapter :mod:`railwind.envs.sb3_vec`).
+``autoreset_mode="disabled"`` never resets by itself: reset the ended envs with
+``reset(options={"reset_mask": mask})`` before stepping them again (stepping one that has ended
+raises ``gymnasium.error.ResetNeeded``, as the single env does); torchrl prefers this mode.
 
 **Seeds.** ``reset(seed=s)`` seeds env i with ``s + i``; ``reset(seed=[s0, s1, ...])`` one seed
 each; ``reset(options={"reset_mask": mask})`` resets the masked envs only. Infos are a dict of
@@ -37,7 +40,11 @@ from railwind.physics.batched import BatchSimulator, W
 
 __all__ = ["SpeedAdvisoryV1VectorEnv"]
 
-_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+_MODES = {
+    "next_step": AutoresetMode.NEXT_STEP,
+    "same_step": AutoresetMode.SAME_STEP,
+    "disabled": AutoresetMode.DISABLED,
+}
 
 
 class SpeedAdvisoryV1VectorEnv(VectorEnv):
@@ -81,9 +88,9 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
         mode = (
             _MODES.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
         )
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        if mode not in _MODES.values():
             raise ParameterError(
-                f"autoreset_mode={autoreset_mode!r} is not allowed; use 'next_step' or 'same_step'"
+                f"autoreset_mode={autoreset_mode!r} is not allowed; use one of {sorted(_MODES)}"
             )
         self.envs = [
             SpeedAdvisoryV1Env(
