@@ -611,6 +611,50 @@ def batch_derivative(a, spec):
 
 
 @njit(**JIT_BATCH)
+def batch_stage(a, spec, stage, dt):
+    """RK4 stage ``stage`` (1 to 4, a compile-time constant) of a step of ``dt`` [s]: the forces
+    of :func:`batch_derivative`, then in one pass over the rows its derivative k folded into the
+    RK4 sum with the next stage's input R_X = R_XS + h k (stage 1 also keeps k in R_DX for
+    :func:`batch_check`), or, at stage 4, the new state (:func:`_fold`): the stages need no
+    rows of their own and no copies, and the fold costs no pass over the rows of its own."""
+    literally(spec)
+    literally(stage)
+    batch_suspension(a, spec)
+    batch_contact(a, spec)
+    for v in range(W):
+        _body_loads_lane(a, v)
+    h = dt if stage == 3 else 0.5 * dt
+    c = dt / 6.0
+    for i in range(dofs.N_DOF):
+        for v in range(W):
+            # the rate row is read before the fold of row N_DOF + i overwrites it
+            _fold(a, i, v, a[ix(R_X + dofs.N_DOF + i, v)], stage, h, c)
+            _fold(a, dofs.N_DOF + i, v, a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)], stage, h, c)
+
+
+@njit(**JIT_INLINE)
+def _fold(a, r, v, k, stage, h, c):
+    """Stage ``stage``'s derivative ``k`` of state row ``r`` of lane ``v`` into the RK4 sum
+    R_ACC and the next stage's input (stage 4: x + dt / 6 (k1 + 2 k2 + 2 k3 + k4) where the
+    lane is active, into the state and the next step's first input). The scalar kernel
+    evaluates k1 + 2 k2 + 2 k3 + k4 left to right, so accumulating it stage by stage is the same
+    operations in the same order (the same bits)."""
+    if stage == 1:
+        a[ix(R_DX + r, v)] = k
+        a[ix(R_ACC + r, v)] = k
+        a[ix(R_X + r, v)] = a[ix(R_XS + r, v)] + h * k
+    elif stage == 4:
+        x = a[ix(R_XS + r, v)]
+        new = x + c * (a[ix(R_ACC + r, v)] + k)
+        new = new if a[ix(L_ACTIVE, v)] != 0.0 else x
+        a[ix(R_XS + r, v)] = new
+        a[ix(R_X + r, v)] = new
+    else:
+        a[ix(R_ACC + r, v)] = a[ix(R_ACC + r, v)] + 2.0 * k
+        a[ix(R_X + r, v)] = a[ix(R_XS + r, v)] + h * k
+
+
+@njit(**JIT_BATCH)
 def batch_check(a, dt):
     """:func:`railwind.physics.integrator.check_outcome` for every active lane on the state
     R_XS with derivative R_DX (its first stage): the same rules, lift timers and event
@@ -682,34 +726,6 @@ def _copy_rows(a, dst, src, n_rows):
         a[dst * W + j] = a[src * W + j]
 
 
-@njit(**JIT_INLINE)
-def _next_stage(a, first, weight, h):
-    """Fold the derivative R_DX into the RK4 sum R_ACC (``weight`` 1 or 2; the first stage
-    starts it) and write the next stage's input R_X = R_XS + h R_DX, in one pass. The sum
-    k1 + 2 k2 + 2 k3 + k4 of the scalar kernel is evaluated left to right, so accumulating it
-    stage by stage is the same operations in the same order (the same bits), and the stages
-    need no rows of their own."""
-    for j in range(dofs.N_STATE * W):
-        k = a[R_DX * W + j]
-        a[R_ACC * W + j] = k if first else a[R_ACC * W + j] + weight * k
-        a[R_X * W + j] = a[R_XS * W + j] + h * k
-
-
-@njit(**JIT_BATCH)
-def _rk4_update(a, dt):
-    """The RK4 combination x + dt / 6 (k1 + 2 k2 + 2 k3 + k4) of the scalar kernel, applied to
-    active lanes (a stopped lane keeps its state); R_X receives the new state too (the next
-    step's first stage input)."""
-    c = dt / 6.0
-    for i in range(dofs.N_STATE):
-        for v in range(W):
-            x = a[ix(R_XS + i, v)]
-            new = x + c * (a[ix(R_ACC + i, v)] + a[ix(R_DX + i, v)])
-            new = new if a[ix(L_ACTIVE, v)] != 0.0 else x
-            a[ix(R_XS + i, v)] = new
-            a[ix(R_X + i, v)] = new
-
-
 @njit(**JIT_BATCH)
 def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
     """Row ``row`` of the outputs of block ``blk``: the arena's state, wheel and load rows as
@@ -778,12 +794,12 @@ def rk4_batch(
     for blk in range(blk0, blk1):
         a = arena[blk]
         lo = blk * W
-        _copy_rows(a, R_X, R_XS, dofs.N_STATE)  # from here on _rk4_update keeps R_X = R_XS
+        _copy_rows(a, R_X, R_XS, dofs.N_STATE)  # from here on stage 4 keeps R_X = R_XS
         for step in range(n_steps + 1):
             _set_times(a, step, dt, 0.0)
             if step == 0 or not _times_repeat(a):  # else the last stage's inputs are these
                 batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)
-            batch_derivative(a, spec)
+            batch_stage(a, spec, 1, dt)
             batch_check(a, dt)
             if step % record_every == 0:
                 _record(a, blk, step // record_every, record_state, out_x, out_wheel, out_aero)
@@ -802,16 +818,12 @@ def rk4_batch(
                 break
             _set_times(a, step, dt, h2)
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)  # both mid stages
-            _next_stage(a, True, 1.0, h2)
-            batch_derivative(a, spec)
-            _next_stage(a, False, 2.0, h2)
-            batch_derivative(a, spec)
+            batch_stage(a, spec, 2, dt)
+            batch_stage(a, spec, 3, dt)
             _set_times(a, step, dt, dt)
             _copy_rows(a, L_TPREV, L_T, 1)
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)
-            _next_stage(a, False, 2.0, dt)
-            batch_derivative(a, spec)
-            _rk4_update(a, dt)
+            batch_stage(a, spec, 4, dt)
 
 
 @njit(**dict(JIT, nogil=True))
