@@ -843,6 +843,18 @@ def _fill_call_constants(arena, speed, kappa, cant, theta_w):
 # ---------------------------------------------------------------------------------------------
 # The Python face
 # ---------------------------------------------------------------------------------------------
+def aligned_empty(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
+    """An uninitialised float64 C array whose data start on an ``align``-byte boundary (a cache
+    line). numpy aligns to 16 bytes only: an arena at 48 bytes past a line splits every other
+    32-byte vector load of its rows (a 16-lane row is 128 bytes) across two lines, and which
+    offset a process got depended on its allocation history (the same kernel measured 1.19 and
+    0.95 µs per vehicle-step in two processes of one interleaved run)."""
+    size = int(np.prod(shape))
+    buf = np.empty(size + align // 8)
+    start = (-buf.ctypes.data % align) // 8
+    return buf[start : start + size].reshape(shape)
+
+
 _POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
@@ -903,7 +915,8 @@ class BatchSimulator:
         if threads is not None and (not isinstance(threads, int) or threads < 1):
             raise ParameterError(f"threads={threads!r} is not allowed; use an integer >= 1")
         self.threads = max(1, min(threads if threads is not None else n_cpu, self.n_blocks))
-        self._arena = np.zeros((self.n_blocks, N_ROWS * W))
+        self._arena = aligned_empty((self.n_blocks, N_ROWS * W))
+        self._arena[:] = 0.0
         self._irr_keys: list[tuple] = []
         self._wind_keys: list[tuple] = []
         self._irr: np.ndarray | None = None
@@ -1051,9 +1064,9 @@ class BatchSimulator:
         # block-major in the arena's layout (lane fastest): a record row is a contiguous copy;
         # a lane's chunk is a strided view of it (_unpack)
         nb = self.n_blocks
-        out_x = np.empty((nb, rows if record_state else 1, dofs.N_STATE * W))
-        out_wheel = np.empty((nb, rows, N_WHEEL_ROWS * 8 * W))
-        out_aero = np.empty((nb, rows, N_AERO * W))
+        out_x = aligned_empty((nb, rows if record_state else 1, dofs.N_STATE * W))
+        out_wheel = aligned_empty((nb, rows, N_WHEEL_ROWS * 8 * W))
+        out_aero = aligned_empty((nb, rows, N_AERO * W))
         steps, nrec = np.zeros(n_lanes, dtype=np.int64), np.zeros(n_lanes, dtype=np.int64)
         args = (
             n_steps,
