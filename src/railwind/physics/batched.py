@@ -19,6 +19,13 @@ and the rail lookups are scalar too (faster here than gathers). The wind and rai
 on time only, so the two mid-step stages share one evaluation, and a step's first stage reuses
 the previous step's last one when the two times are equal bit for bit.
 
+**Specialised kernels.** A block whose lanes share their model switches (the usual case) runs
+a kernel compiled for those switches (:func:`switch_code`, a compile-time constant), in which
+the branches of the other switch values are gone; a mixed block runs the generic kernel, which
+evaluates every branch as selects. Both compute the taken path's operations, so both give the
+scalar kernel's bits. **Record.** The recorded rows are the arena's own rows, copied block by
+block (lane fastest); a lane's chunk is a strided view (:attr:`BatchSimulator.record_wheel`).
+
 **Status per lane.** A lane stops at its first non-``OK`` state exactly as the scalar kernel
 does (status, step, rows and the ``events`` record of :mod:`railwind.physics.integrator`); the
 other lanes go on. A stopped lane is still computed (masked, not compacted) until all lanes of
