@@ -23,13 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from railwind.criteria.indices import (
-    _static_load,
-    offload_factor,
-    wheelset_lateral_force,
-)
+from railwind.criteria.indices import _static_load, wheelset_lateral_force
 from railwind.criteria.limits import Criterion, LimitSet, register_limit_set
-from railwind.criteria.record import LoadRecord, max_of, record_quotient
+from railwind.criteria.record import LoadRecord, max_of, record_offload, record_quotient
 from railwind.criteria.windows import EN14363_WINDOW_M, sliding_mean_distance
 from railwind.errors import ParameterError, check_range
 from railwind.physics import dofs
@@ -92,7 +88,7 @@ def evaluate(rec: LoadRecord) -> dict[str, dict[str, Any]]:
     yq = max_of(yq_2m, rec.t_s, dofs.WHEEL_NAMES, "the 2 m mean of Y/Q")
     sum_y = sliding_mean_distance(wheelset_lateral_force(rec.Q_N), rec.speed_ms, rec.dt_s, L)
     sy = max_of(np.abs(sum_y), rec.t_s, dofs.WHEELSETS, "the 2 m mean of sum(Y)")
-    dq = max_of(offload_factor(rec.P_N, rec.P_s_N), rec.t_s, dofs.WHEEL_NAMES, "dQ/Q0")
+    dq = max_of(record_offload(rec), rec.t_s, dofs.WHEEL_NAMES, "dQ/Q0")
     sy_desc = (
         "max |2 m sliding mean of Q_L + Q_R| per wheelset; Prud'homme alpha (10 + P0/3) kN, "
         "alpha = 0.85 (freight), P0 = 2 P_s"

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from railwind.criteria import _kernels
 from railwind.errors import ParameterError, check_choice, check_range
 from railwind.physics import dofs
 
@@ -55,7 +56,7 @@ def _wheel_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
             f"{name} must have shape (..., {dofs.N_WHEELS}) (one column per wheel "
             f"{', '.join(dofs.WHEEL_NAMES)}), got shape {a.shape}"
         )
-    if np.isinf(a).any():
+    if a.size and _kernels.any_inf(a.reshape(-1, a.shape[-1])):
         raise ParameterError(f"{name} contains infinite values")
     return a
 
@@ -116,11 +117,12 @@ def derailment_quotient(
         raise ParameterError(f"P_N and Q_N must have the same shape, got {P.shape} and {Q.shape}")
     P_s = _static_load(P_s_N)
     frac = check_range("min_load_fraction", min_load_fraction, 0.0, 1.0, unit="")
-    Qd = np.maximum(-WHEEL_SIGN * Q, 0.0)
-    ok = P >= frac * P_s  # False for NaN as well
-    out = np.full(P.shape, np.nan)
-    np.divide(Qd, P, out=out, where=ok & np.isfinite(Qd))
-    return out
+    # one compiled pass: Q^d = np.maximum(-s_k Q_k, 0), divided where P_k >= frac P_s and Q^d
+    # is finite (the same operations as the numpy expression it replaces)
+    out = _kernels.quotient(
+        P.reshape(-1, dofs.N_WHEELS), Q.reshape(-1, dofs.N_WHEELS), WHEEL_SIGN, frac * P_s
+    )
+    return out.reshape(P.shape)
 
 
 def offload_factor(P_N: ArrayLike, P_s_N: float) -> NDArray[np.float64]:
@@ -173,18 +175,11 @@ def overturn_factor(P_N: ArrayLike, level: str = "wheelset") -> NDArray[np.float
     Paper eq. (31), (32c); spec §8.3 (D = P_d / P_st, the vertical load transfer).
     """
     check_choice("level", level, _LEVELS)
-    P = _by_side(_wheel_array("P_N", P_N))  # (..., 4, 2)
-    if level == "wheelset":
-        sides = P
-    elif level == "bogie":
-        sides = _bogie_sums(P)
-    else:
-        sides = P.sum(axis=-2)
-    left, right = sides[..., 0], sides[..., 1]
-    total = left + right
-    out = np.full(np.shape(total), np.nan)
-    np.divide(left - right, total, out=out, where=total > 0.0)
-    return out
+    P = _wheel_array("P_N", P_N)
+    # one compiled pass; the bogie sums its two wheelsets, the vehicle its four, left to right
+    # as numpy's sums over the wheelset axis
+    D = _kernels.overturn(P.reshape(-1, dofs.N_WHEELS), _LEVELS.index(level))
+    return D.reshape(P.shape[:-1] if level == "vehicle" else (*P.shape[:-1], D.shape[1]))
 
 
 def wheelset_lateral_force(Q_N: ArrayLike) -> NDArray[np.float64]:
@@ -228,8 +223,9 @@ def bogie_side_unloading(P_N: ArrayLike, P_s_N: float) -> NDArray[np.float64]:
     EN 14067-6:2018, wheel unloading criterion (mean over the wheels of one side of the most
     critical running gear); spec §8.4.
     """
-    P = _by_side(_wheel_array("P_N", P_N))  # (..., 4, 2)
+    P = _wheel_array("P_N", P_N)
     P_s = _static_load(P_s_N)
-    per_bogie = _bogie_sums(P)  # each sum has the front and the rear axle
-    n_axles = np.bincount(_WHEELSET_BOGIE, minlength=_N_BOGIES)[:, None]
-    return 1.0 - per_bogie / (n_axles * P_s)
+    # one compiled pass; each sum has the front and the rear axle of a bogie (two per bogie)
+    assert dofs.WHEELSET_BOGIE == (0, 0, 1, 1)
+    u = _kernels.bogie_side_unloading(P.reshape(-1, dofs.N_WHEELS), P_s)
+    return u.reshape(*P.shape[:-1], _N_BOGIES, 2)

@@ -9,12 +9,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from railwind.criteria.indices import _static_load, _wheel_array, derailment_quotient
+from railwind.criteria import _kernels
+from railwind.criteria.indices import _static_load, _wheel_array, derailment_quotient, offload_factor
 from railwind.criteria.windows import speed_array
 from railwind.errors import ParameterError, check_range
 from railwind.physics import dofs
 
-__all__ = ["LoadRecord", "Maximum", "max_of", "record_quotient"]
+__all__ = ["LoadRecord", "Maximum", "max_of", "record_offload", "record_quotient"]
 
 
 @dataclass(frozen=True)
@@ -146,24 +147,35 @@ class LoadRecord:
                 f"the statistics window [{start:g}, {end:g}] s contains no samples; "
                 f"t_s covers [{t[0]:g}, {t[-1]:g}] s"
             )
-        v = None if speed_ms is None else speed_array(speed_ms, t.size)[sel]
+        # t increases, so the window is one run of samples: views, read-only, not copies
+        i0 = int(np.argmax(sel))
+        win = slice(i0, i0 + int(np.count_nonzero(sel)))
+        v = None if speed_ms is None else _read_only(speed_array(speed_ms, t.size)[win])
         F = None
         if flange_N is not None:
             F = _wheel_array("flange_N", flange_N)
             if F.shape != P.shape:
                 raise ParameterError(f"flange_N must have shape {P.shape}, got {F.shape}")
-            F = F[sel]
-        ts = t[sel]
+            F = _read_only(F[win])
+        ts = _read_only(t[win])
+        P, Q = _read_only(P[win]), _read_only(Q[win])
         return cls(
             t_s=ts,
-            P_N=P[sel],
-            Q_N=Q[sel],
+            P_N=P,
+            Q_N=Q,
             P_s_N=P_s,
             dt_s=dt,
             window_s=(float(ts[0]), float(ts[-1])),
             speed_ms=v,
             flange_N=F,
         )
+
+
+def _read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A read-only view of ``a`` (a record's arrays are shared by its derived quantities)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 #: Values within this relative distance of the maximum count as ties (round-off of the sums).
@@ -175,13 +187,11 @@ def _argmax(values: NDArray[np.float64], what: str) -> tuple[int, int]:
 
     Ties (within ``_TIE_RTOL``) go to the earliest time, then the lowest column.
     """
-    finite = np.isfinite(values)
-    if not finite.any():
+    # one compiled pass for the maximum, one for the first value within the tie tolerance
+    i, j = _kernels.argmax(values, _TIE_RTOL)
+    if i < 0:
         raise ParameterError(f"{what} is undefined (NaN) at every sample of the window")
-    top = float(np.max(values, where=finite, initial=-np.inf))
-    near = finite & (values >= top - _TIE_RTOL * max(abs(top), 1e-300))
-    flat = int(np.argmax(near))  # C order: first time, then first column
-    return flat // values.shape[1], flat % values.shape[1]
+    return int(i), int(j)
 
 
 @dataclass(frozen=True)
@@ -221,3 +231,9 @@ def record_quotient(rec: LoadRecord) -> NDArray[np.float64]:
     """The instantaneous Q/P of a record (:func:`~railwind.criteria.derailment_quotient`),
     computed once per record (read-only)."""
     return rec.cached("derailment_quotient", lambda: derailment_quotient(rec.P_N, rec.Q_N, rec.P_s_N))
+
+
+def record_offload(rec: LoadRecord) -> NDArray[np.float64]:
+    """The offload factor of a record (:func:`~railwind.criteria.offload_factor`), computed
+    once per record (read-only): the summary and EN 14363 take its maximum."""
+    return rec.cached("offload_factor", lambda: offload_factor(rec.P_N, rec.P_s_N))

@@ -7,9 +7,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from railwind.criteria.indices import MIN_LOAD_FRACTION, offload_factor, overturn_factor
+from railwind.criteria import _kernels
+from railwind.criteria.indices import MIN_LOAD_FRACTION, overturn_factor
 from railwind.criteria.limits import LIMIT
-from railwind.criteria.record import LoadRecord, Maximum, max_of, record_quotient
+from railwind.criteria.record import LoadRecord, Maximum, max_of, record_offload, record_quotient
 from railwind.criteria.windows import JNR_WINDOW_S, derailment_quotient_moving_average, window_samples
 from railwind.errors import ParameterError, check_range
 from railwind.physics import dofs
@@ -48,7 +49,7 @@ def _headline(rec: LoadRecord) -> dict[str, Any]:
     put("max_derailment_quotient_instant", max_of(qp, rec.t_s, dofs.WHEEL_NAMES, "Q/P"))
     put(
         "max_offload_factor",
-        max_of(offload_factor(rec.P_N, rec.P_s_N), rec.t_s, dofs.WHEEL_NAMES, "the offload"),
+        max_of(record_offload(rec), rec.t_s, dofs.WHEEL_NAMES, "the offload"),
     )
     m = max_of(np.abs(D_ws), rec.t_s, dofs.WHEELSETS, "the wheelset overturn factor")
     put("max_overturn_factor", m)
@@ -151,14 +152,12 @@ def summarize_record(rec: LoadRecord, *, limit: float = LIMIT) -> dict[str, Any]
     lim = check_range("limit", limit, 0.0, None)
     out = headline(rec)
     n = rec.t_s.size
-    lifted = (rec.P_N < MIN_LOAD_FRACTION * rec.P_s_N).any(axis=1)
-    invalid = (np.isnan(rec.P_N) | np.isnan(rec.Q_N)).any(axis=1)
-    out["lifted_fraction"] = float(lifted.mean())
-    out["invalid_fraction"] = float(invalid.mean())
-    if rec.flange_N is None:
-        out["flange_contact_fraction"] = None
-    else:
-        out["flange_contact_fraction"] = float((np.abs(rec.flange_N) > 0.0).any(axis=1).mean())
+    # samples with a lifted wheel, with a NaN force, in flange contact: one compiled pass
+    F = np.empty((0, dofs.N_WHEELS)) if rec.flange_N is None else rec.flange_N
+    lifted, invalid, flange = _kernels.sample_fractions(rec.P_N, rec.Q_N, F, MIN_LOAD_FRACTION * rec.P_s_N)
+    out["lifted_fraction"] = lifted / n
+    out["invalid_fraction"] = invalid / n
+    out["flange_contact_fraction"] = None if rec.flange_N is None else flange / n
     out["safe"] = bool(
         out["max_derailment_quotient"] < lim
         and out["max_offload_factor"] < lim

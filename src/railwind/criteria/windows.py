@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from railwind.criteria import _kernels
 from railwind.errors import ParameterError, check_choice, check_range
 
 __all__ = [
@@ -40,18 +41,6 @@ EN14363_WINDOW_M: float = 2.0
 MIN_VALID_FRACTION: float = 0.5
 
 _MODES: tuple[str, ...] = ("trailing", "centred")
-
-
-def _column_offset(
-    a: NDArray[np.float64], valid: NDArray[np.bool_], all_valid: bool = False
-) -> NDArray[np.float64]:
-    """First valid value of each column (0 for all-invalid columns), shape (1, ...);
-    ``all_valid``: every sample is valid (then the first row)."""
-    if all_valid:
-        return a[:1].copy()
-    first = np.argmax(valid, axis=0)
-    off = np.take_along_axis(a, first[None, ...], axis=0)
-    return np.where(valid.any(axis=0)[None, ...], off, 0.0)
 
 
 def moving_average(
@@ -93,32 +82,17 @@ def moving_average(
         raise ParameterError(f"window_samples={window_samples!r} must be >= 1")
     check_choice("mode", mode, _MODES)
     frac = check_range("min_valid_fraction", min_valid_fraction, 0.0, 1.0)
-    n = a.shape[0]
-    out = np.full(a.shape, np.nan)
-    if w > n:
-        return out
-    valid = np.isfinite(a)
-    all_valid = bool(valid.all())
-    # Running sums of the deviation from a per-column offset: a constant signal then averages
-    # to exactly itself and the round-off of long records does not grow with the mean level.
-    offset = _column_offset(a, valid, all_valid)
-    zero = np.zeros((1, *a.shape[1:]))
-    cs = np.concatenate(
-        [zero, np.cumsum(a - offset if all_valid else np.where(valid, a - offset, 0.0), axis=0)]
-    )
-    s = cs[w:] - cs[:-w]  # sum of samples j ... j + w - 1, j = 0 ... n - w
-    need = samples_needed(w, frac)
-    if all_valid:  # every window counts w valid samples (need <= w): the same quotients
-        mean = s / float(w)
-    else:
-        cn = np.concatenate([zero, np.cumsum(valid, axis=0)])
-        c = cn[w:] - cn[:-w]
-        mean = np.full(s.shape, np.nan)
-        np.divide(s, c, out=mean, where=c >= need)
-    mean += offset
     first = w - 1 if mode == "trailing" else w // 2
-    out[first : first + n - w + 1] = mean
-    return out
+    # the compiled loop repeats the numpy sums of running deviations from each column's first
+    # valid value (a constant signal then averages to exactly itself; the round-off of long
+    # records does not grow with the mean level), the same operations in the same order
+    mean = _kernels.moving_average(_columns(a), w, samples_needed(w, frac), first)
+    return mean.reshape(a.shape)
+
+
+def _columns(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a`` (n, ...) as a 2-D (n, m) array (a view where the layout allows)."""
+    return a.reshape(a.shape[0], math.prod(a.shape[1:]))
 
 
 def samples_needed(window_samples: int, min_valid_fraction: float = MIN_VALID_FRACTION) -> int:
@@ -229,31 +203,9 @@ def sliding_mean_distance(
     dt = check_range("dt_s", dt_s, 0.0, None, unit="s")
     L = check_range("length_m", length_m, 0.0, None, unit="m")
     frac = check_range("min_valid_fraction", min_valid_fraction, 0.0, 1.0)
-    shape = (n, *([1] * (a.ndim - 1)))
-    ds = (v * dt).reshape(shape)  # metres per sample
-    W = np.concatenate([[0.0], np.cumsum(v * dt)])
-    valid = np.isfinite(a)
-    all_valid = bool(valid.all())
-    offset = _column_offset(a, valid, all_valid)  # as in moving_average: exact for constant signals
-    zero = np.zeros((1, *a.shape[1:]))
-    dev = a - offset if all_valid else np.where(valid, a - offset, 0.0)
-    cx = np.concatenate([zero, np.cumsum(dev * ds, axis=0)])
-    tol = 1e-9 * L
-    starts = np.searchsorted(W, W[1:] - L - tol, side="left")  # window of the samples 1 ... n
-    full = W[1:] >= L - tol
-    covered = (W[1:] - W[starts]).reshape(shape)
-    s = cx[1:] - cx[starts]
-    if all_valid:
-        # the valid distance of every column is then the cumulated distance W itself (the
-        # same sequential sums of the same terms), so c is the covered distance, bit for bit
-        c = covered
-    else:
-        cv = np.concatenate([zero, np.cumsum(valid * ds, axis=0)])
-        c = cv[1:] - cv[starts]
-    ok = full.reshape(shape) & (c > 0.0) & (c >= frac * covered * (1.0 - 1e-12))
-    out = np.full(a.shape, np.nan)
-    np.divide(s, c, out=out, where=ok)
-    return out + offset
+    # one compiled pass: the numpy cumulated sums (distance, weighted deviations from the
+    # column offset, valid distance) and the searchsorted window starts, in the same order
+    return _kernels.sliding_mean(_columns(a), v, dt, L, frac).reshape(a.shape)
 
 
 def exceedance_intervals(x: ArrayLike, threshold: float) -> list[tuple[int, int, int]]:
@@ -276,13 +228,4 @@ def exceedance_intervals(x: ArrayLike, threshold: float) -> list[tuple[int, int,
         a = a[:, None]
     if a.ndim != 2:
         raise ParameterError(f"x must have shape (n,) or (n, m), got {a.shape}")
-    above = np.zeros(a.shape, dtype=bool)
-    np.greater(a, threshold, out=above, where=np.isfinite(a))
-    pad = np.zeros((1, a.shape[1]), dtype=np.int8)
-    edges = np.diff(np.concatenate([pad, above.astype(np.int8), pad]), axis=0)
-    runs: list[tuple[int, int, int]] = []
-    for col in range(a.shape[1]):
-        starts = np.flatnonzero(edges[:, col] == 1)
-        stops = np.flatnonzero(edges[:, col] == -1)
-        runs.extend((col, int(s), int(e)) for s, e in zip(starts, stops, strict=True))
-    return runs
+    return [(int(c), int(b), int(e)) for c, b, e in _kernels.runs_above(a, float(threshold))]
