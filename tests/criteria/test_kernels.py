@@ -88,10 +88,12 @@ def loads(seed: int, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
     P[rng.integers(n, size=30), rng.integers(8, size=30)] = np.nan
     P[100:140, 2:4] = 0.0  # a wheelset lifted: D undefined
     P[200:220, 0:4] = -5.0  # a bogie with negative load sums
+    P[300:310, :] = -0.0  # signed zeros: numpy's sums give +0.0
     Q = 5000.0 * rng.normal(size=(n, 8))
     Q[rng.random((n, 8)) < 0.05] = 0.0
     Q[rng.random((n, 8)) < 0.05] = -0.0
     Q[rng.integers(n, size=20), rng.integers(8, size=20)] = np.nan
+    Q[400:420, :] = -0.0
     return P, Q
 
 
@@ -105,6 +107,10 @@ def test_indices_bits(seed: int) -> None:
     for level in ("wheelset", "bogie", "vehicle"):
         same_bits(criteria.overturn_factor(P, level), ref.overturn_factor(P, level))
         same_bits(criteria.overturn_factor(P[7], level), ref.overturn_factor(P[7], level))  # (8,)
+    Qs = ref._by_side(Q).sum(axis=-1)  # the numpy wheelset lateral force
+    same_bits(criteria.wheelset_lateral_force(Q), Qs)
+    Pb = 1.0 - ref._bogie_sums(ref._by_side(P)) / (np.array([[2], [2]]) * 16203.0)
+    same_bits(criteria.bogie_side_unloading(P, 16203.0), Pb)  # the numpy bogie-side unloading
     P3 = P[:3000].reshape(30, 100, 8)  # leading axes are kept
     same_bits(criteria.overturn_factor(P3, "bogie"), ref.overturn_factor(P3, "bogie"))
     Q3 = Q[:3000].reshape(30, 100, 8)
@@ -123,8 +129,18 @@ def test_runs_and_maxima(seed: int) -> None:
     assert criteria.exceedance_intervals(with_inf, 0.3) == ref.exceedance_intervals(with_inf, 0.3)
     a = signal(seed)
     a[50, 6] = a[20, 7] = np.nanmax(a) * (1 + 1e-12)  # a tie within the tolerance: earliest wins
-    for values in (a, qp, np.abs(a), -a):
-        assert record._argmax(values, "x") == ref._argmax(values, "x")
+    inf = a.copy()
+    inf[7, 3], inf[9, 0] = np.inf, -np.inf  # infinite values are not maxima (numpy: not finite)
+    only_inf = np.full((4, 2), np.nan)
+    only_inf[1, 1], only_inf[2, 0] = -np.inf, 3.0
+    for values in (a, qp, np.abs(a), -a, inf, only_inf, np.full((3, 2), -np.inf)[:, :1]):
+        try:
+            expected = ref._argmax(values, "x")
+        except ParameterError:
+            with pytest.raises(ParameterError):
+                record._argmax(values, "x")
+            continue
+        assert record._argmax(values, "x") == expected
     with pytest.raises(ParameterError, match="the thing is undefined"):
         record._argmax(np.full((5, 3), np.nan), "the thing")
 

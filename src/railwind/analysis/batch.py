@@ -62,6 +62,29 @@ LANE_FIELDS = (
 )
 
 
+@functools.lru_cache(maxsize=1)
+def keep_freed_memory() -> bool:
+    """Keep freed memory in this process's heap from now on (glibc ``mallopt``: no ``mmap`` for
+    large blocks, no trimming); True if it took effect (False where glibc is not there).
+
+    A batch allocates its lanes' records (about 24 MB per 1000 m lane at 120 km/h) and its
+    criteria temporaries of the same size, and frees them at the end of the batch; glibc hands
+    blocks that large back to the system, so every batch would touch fresh pages again, and a
+    first touch costs about 30 µs per 4 KB page on this VM (``benchmarks/bench_core.py``
+    measures it). Measured on a 32-lane batch of ``railwind risk``: 1.6 s of 6.7 s per batch. The
+    price is a worker that keeps its peak heap (about 1 GB at 32 lanes of 1000 m) until it exits.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"))
+        m_trim_threshold, m_mmap_max = -1, -4
+        return bool(libc.mallopt(m_mmap_max, 0)) and bool(libc.mallopt(m_trim_threshold, 2**31 - 1))
+    except (OSError, AttributeError, TypeError):
+        return False
+
+
 def check_batch_size(batch_size: Any) -> int:
     """``batch_size`` as an int >= 1, or :class:`~railwind.errors.ParameterError`."""
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
@@ -140,6 +163,7 @@ def run_batch(
         with _naming(cases[0]):
             rrd = None if rrd_paths is None else rrd_paths[0]
             return [run_case(cases[0], rrd_path=rrd, rrd_unsafe_only=rrd_unsafe_only)]
+    keep_freed_memory()
     rrd_paths = list(rrd_paths) if rrd_paths is not None else [None] * len(cases)
     records: list[dict[str, Any] | None] = [None] * len(cases)
     runs: dict[tuple, list[tuple[int, Any, float, float]]] = {}

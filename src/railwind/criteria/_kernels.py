@@ -6,8 +6,9 @@ Each kernel computes what a numpy expression of :mod:`~railwind.criteria.indices
 of one numpy pass (and one temporary array) per operation: a 1000 m record at 120 km/h has
 60 000 samples of 8 wheels, and the summary plus the four limit sets took about 80 ms per run in
 numpy, most of it in temporaries. Sums run in numpy's order: ``np.cumsum`` along the time axis
-is a sequential accumulation that starts with the first element itself (not ``0 + x``), and
-sums of 2 or 4 wheels are left to right. No fast-math: NaN marks invalid samples.
+is a sequential accumulation that starts with the first element itself (not ``0 + x``), while
+``sum`` over an axis starts from +0.0 (so that -0.0 terms sum to +0.0) and adds the wheels
+left to right. No fast-math: NaN marks invalid samples.
 
 The kernels take validated 2-D float64 arrays (time, column); the public functions validate and
 reshape.
@@ -211,6 +212,9 @@ def overturn(P, level):  # pragma: no cover
             w0 = g * per
             left = P[i, 2 * w0]
             right = P[i, 2 * w0 + 1]
+            if per > 1:  # numpy's sum over wheelsets starts from +0.0: -0.0 sums to +0.0
+                left = 0.0 + left
+                right = 0.0 + right
             for w in range(w0 + 1, w0 + per):
                 left = left + P[i, 2 * w]
                 right = right + P[i, 2 * w + 1]
@@ -254,7 +258,20 @@ def bogie_side_unloading(P, P_s):  # pragma: no cover
     for i in range(n):
         for b in range(2):
             for side in range(2):
-                out[i, 2 * b + side] = 1.0 - (P[i, 4 * b + side] + P[i, 4 * b + 2 + side]) / two_ps
+                pair = (0.0 + P[i, 4 * b + side]) + P[i, 4 * b + 2 + side]  # a numpy sum: from +0.0
+                out[i, 2 * b + side] = 1.0 - pair / two_ps
+    return out
+
+
+@njit(**_JIT)
+def side_sums(Q):  # pragma: no cover
+    """``Q_L + Q_R`` of each wheelset of (n, 8) wheel forces, (n, 4)
+    (``indices.wheelset_lateral_force``)."""
+    n = Q.shape[0]
+    out = np.empty((n, 4))
+    for i in range(n):
+        for w in range(4):
+            out[i, w] = (0.0 + Q[i, 2 * w]) + Q[i, 2 * w + 1]  # numpy's sum starts from +0.0
     return out
 
 

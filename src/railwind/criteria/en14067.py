@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from railwind.criteria.indices import _SIDES, bogie_side_unloading
+from railwind.criteria.indices import _SIDES, _bogie_sides
 from railwind.criteria.limits import Criterion, LimitSet, register_limit_set
 from railwind.criteria.record import LoadRecord, max_of
 from railwind.physics import dofs
@@ -31,7 +31,7 @@ _BOGIE_SIDE_NAMES: tuple[str, ...] = tuple(f"{b}{s}" for b in dofs.BOGIES for s 
 
 def evaluate(rec: LoadRecord) -> dict[str, dict[str, Any]]:
     """EN 14067-6:2018 wheel unloading, mean per bogie side, <= 0.9."""
-    u = bogie_side_unloading(rec.P_N, rec.P_s_N).reshape(rec.t_s.size, -1)
+    u = _bogie_sides(rec.P_N, rec.P_s_N).reshape(rec.t_s.size, -1)
     m = max_of(u, rec.t_s, _BOGIE_SIDE_NAMES, "the bogie-side wheel unloading")
     text = "max over time and bogie sides of 1 - (P_front + P_rear)/(2 P_s)"
     return {

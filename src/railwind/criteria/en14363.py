@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from railwind.criteria.indices import _static_load, wheelset_lateral_force
+from railwind.criteria.indices import _side_sums, _static_load
 from railwind.criteria.limits import Criterion, LimitSet, register_limit_set
 from railwind.criteria.record import LoadRecord, max_of, record_offload, record_quotient
 from railwind.criteria.windows import EN14363_WINDOW_M, sliding_mean_distance
@@ -86,7 +86,7 @@ def evaluate(rec: LoadRecord) -> dict[str, dict[str, Any]]:
     qp = record_quotient(rec)
     yq_2m = sliding_mean_distance(qp, rec.speed_ms, rec.dt_s, L)
     yq = max_of(yq_2m, rec.t_s, dofs.WHEEL_NAMES, "the 2 m mean of Y/Q")
-    sum_y = sliding_mean_distance(wheelset_lateral_force(rec.Q_N), rec.speed_ms, rec.dt_s, L)
+    sum_y = sliding_mean_distance(_side_sums(rec.Q_N), rec.speed_ms, rec.dt_s, L)
     sy = max_of(np.abs(sum_y), rec.t_s, dofs.WHEELSETS, "the 2 m mean of sum(Y)")
     dq = max_of(record_offload(rec), rec.t_s, dofs.WHEEL_NAMES, "dQ/Q0")
     sy_desc = (

@@ -119,6 +119,11 @@ def derailment_quotient(
     frac = check_range("min_load_fraction", min_load_fraction, 0.0, 1.0, unit="")
     # one compiled pass: Q^d = np.maximum(-s_k Q_k, 0), divided where P_k >= frac P_s and Q^d
     # is finite (the same operations as the numpy expression it replaces)
+    return _quotient(P, Q, P_s, frac)
+
+
+def _quotient(P: NDArray[np.float64], Q: NDArray[np.float64], P_s: float, frac: float) -> NDArray[np.float64]:
+    """:func:`derailment_quotient` of validated arrays (a record's, validated once)."""
     out = _kernels.quotient(
         P.reshape(-1, dofs.N_WHEELS), Q.reshape(-1, dofs.N_WHEELS), WHEEL_SIGN, frac * P_s
     )
@@ -178,6 +183,11 @@ def overturn_factor(P_N: ArrayLike, level: str = "wheelset") -> NDArray[np.float
     P = _wheel_array("P_N", P_N)
     # one compiled pass; the bogie sums its two wheelsets, the vehicle its four, left to right
     # as numpy's sums over the wheelset axis
+    return _overturn(P, level)
+
+
+def _overturn(P: NDArray[np.float64], level: str) -> NDArray[np.float64]:
+    """:func:`overturn_factor` of a validated array and level."""
     D = _kernels.overturn(P.reshape(-1, dofs.N_WHEELS), _LEVELS.index(level))
     return D.reshape(P.shape[:-1] if level == "vehicle" else (*P.shape[:-1], D.shape[1]))
 
@@ -200,7 +210,13 @@ def wheelset_lateral_force(Q_N: ArrayLike) -> NDArray[np.float64]:
     ----------
     EN 14363:2016, track-shift force (Prud'homme) assessment quantity sum(Y).
     """
-    return _by_side(_wheel_array("Q_N", Q_N)).sum(axis=-1)
+    return _side_sums(_wheel_array("Q_N", Q_N))
+
+
+def _side_sums(Q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`wheelset_lateral_force` of a validated array."""
+    # one compiled pass of Q_L + Q_R (numpy's sum over the side axis, in the same order)
+    return _kernels.side_sums(Q.reshape(-1, dofs.N_WHEELS)).reshape(*Q.shape[:-1], dofs.N_WHEELSETS)
 
 
 def bogie_side_unloading(P_N: ArrayLike, P_s_N: float) -> NDArray[np.float64]:
@@ -223,8 +239,11 @@ def bogie_side_unloading(P_N: ArrayLike, P_s_N: float) -> NDArray[np.float64]:
     EN 14067-6:2018, wheel unloading criterion (mean over the wheels of one side of the most
     critical running gear); spec §8.4.
     """
-    P = _wheel_array("P_N", P_N)
-    P_s = _static_load(P_s_N)
+    return _bogie_sides(_wheel_array("P_N", P_N), _static_load(P_s_N))
+
+
+def _bogie_sides(P: NDArray[np.float64], P_s: float) -> NDArray[np.float64]:
+    """:func:`bogie_side_unloading` of a validated array and static load."""
     # one compiled pass; each sum has the front and the rear axle of a bogie (two per bogie)
     assert dofs.WHEELSET_BOGIE == (0, 0, 1, 1)
     u = _kernels.bogie_side_unloading(P.reshape(-1, dofs.N_WHEELS), P_s)

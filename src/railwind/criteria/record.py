@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from railwind.criteria import _kernels
-from railwind.criteria.indices import _static_load, _wheel_array, derailment_quotient, offload_factor
+from railwind.criteria.indices import MIN_LOAD_FRACTION, _quotient, _static_load, _wheel_array
 from railwind.criteria.windows import speed_array
 from railwind.errors import ParameterError, check_range
 from railwind.physics import dofs
@@ -230,10 +230,13 @@ def max_of(values: NDArray[np.float64], t: NDArray[np.float64], names: tuple[str
 def record_quotient(rec: LoadRecord) -> NDArray[np.float64]:
     """The instantaneous Q/P of a record (:func:`~railwind.criteria.derailment_quotient`),
     computed once per record (read-only)."""
-    return rec.cached("derailment_quotient", lambda: derailment_quotient(rec.P_N, rec.Q_N, rec.P_s_N))
+    # the record's arrays are validated (from_arrays): the kernel directly
+    return rec.cached(
+        "derailment_quotient", lambda: _quotient(rec.P_N, rec.Q_N, rec.P_s_N, MIN_LOAD_FRACTION)
+    )
 
 
 def record_offload(rec: LoadRecord) -> NDArray[np.float64]:
     """The offload factor of a record (:func:`~railwind.criteria.offload_factor`), computed
     once per record (read-only): the summary and EN 14363 take its maximum."""
-    return rec.cached("offload_factor", lambda: offload_factor(rec.P_N, rec.P_s_N))
+    return rec.cached("offload_factor", lambda: (rec.P_s_N - rec.P_N) / rec.P_s_N)

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from railwind.criteria import _kernels
-from railwind.criteria.indices import MIN_LOAD_FRACTION, overturn_factor
+from railwind.criteria.indices import MIN_LOAD_FRACTION, _overturn
 from railwind.criteria.limits import LIMIT
 from railwind.criteria.record import LoadRecord, Maximum, max_of, record_offload, record_quotient
 from railwind.criteria.windows import JNR_WINDOW_S, derailment_quotient_moving_average, window_samples
@@ -32,9 +32,7 @@ def _headline(rec: LoadRecord) -> dict[str, Any]:
             f"than the {JNR_WINDOW_S} s Q/P averaging window at dt_s={rec.dt_s:g} s"
         )
     qp_avg = derailment_quotient_moving_average(qp, rec.dt_s)
-    D_ws = overturn_factor(rec.P_N, "wheelset")
-    D_bg = overturn_factor(rec.P_N, "bogie")
-    D_vh = overturn_factor(rec.P_N, "vehicle")
+    D_ws, D_bg, D_vh = (_overturn(rec.P_N, level) for level in ("wheelset", "bogie", "vehicle"))
     out: dict[str, Any] = {}
 
     def put(key: str, m: Maximum) -> None:
