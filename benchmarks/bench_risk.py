@@ -100,23 +100,37 @@ def main() -> None:
         run_risk(src, 16, root / f"warm-{name}", [*extra, "--eval-length-m", "40", "--no-plots"])
     times: dict[str, list[float]] = {k: [] for k in paths}
     cpu: dict[str, list[float]] = {k: [] for k in paths}
+    loads: dict[str, list[tuple[float, float]]] = {k: [] for k in paths}  # 1-min load at start, end
     identical = True
     for rep in range(args.repeats):
         for name, (src, extra) in paths.items():
             out = root / f"n{args.n}-{name}-{rep}"
+            l0 = os.getloadavg()[0]
             wall, c = run_risk(src, args.n, out, extra)
+            loads[name].append((l0, os.getloadavg()[0]))
             times[name].append(wall)
             cpu[name].append(c)
-            print(f"  n={args.n} {name:9s} repeat {rep}: {wall:7.1f} s wall, {c:7.1f} s CPU", flush=True)
+            print(
+                f"  n={args.n} {name:9s} repeat {rep}: {wall:7.1f} s wall, {c:7.1f} s CPU "
+                f"(load {l0:.1f} -> {loads[name][-1][1]:.1f})",
+                flush=True,
+            )
             identical &= same_tables(root / f"n{args.n}-batched-{rep}", out)
     once: dict[str, float] = {}
     once_cpu: dict[str, float] = {}
+    once_load: dict[str, tuple[float, float]] = {}
     if args.once_n:
         chosen = args.once_paths.split(",") if args.once_paths else list(paths)
         for name, (src, extra) in ((k, v) for k, v in paths.items() if k in chosen):
             out = root / f"n{args.once_n}-{name}"
+            l0 = os.getloadavg()[0]
             once[name], once_cpu[name] = run_risk(src, args.once_n, out, extra)
-            print(f"  n={args.once_n} {name:9s} once: {once[name]:7.1f} s wall, {once_cpu[name]:7.1f} s CPU")
+            once_load[name] = (l0, os.getloadavg()[0])
+            print(
+                f"  n={args.once_n} {name:9s} once: {once[name]:7.1f} s wall, {once_cpu[name]:7.1f} s CPU "
+                f"(load {l0:.1f} -> {once_load[name][1]:.1f})",
+                flush=True,
+            )
             identical &= same_tables(root / f"n{args.once_n}-batched", out)
     load1 = os.getloadavg()
     med = {k: statistics.median(v) for k, v in times.items()}
@@ -159,6 +173,11 @@ def main() -> None:
             "once_cpu_s": once_cpu,
             "once_speedup_vs_baseline": once["baseline"] / once["batched"] if "baseline" in once else None,
             "once_speedup_vs_per_case": once["per-case"] / once["batched"] if "per-case" in once else None,
+            "once_cpu_speedup_vs_baseline": once_cpu["baseline"] / once_cpu["batched"]
+            if "baseline" in once
+            else None,
+            "loadavg_runs": loads,
+            "once_loadavg": once_load,
             "estimates_identical": identical,
             "loadavg_start": load0,
             "loadavg_end": load1,
