@@ -144,3 +144,34 @@ def test_cli_batch_size_bad_value(tmp_path):
     assert p.returncode == 2
     assert "batch_size=0 is not allowed; use an integer >= 1" in p.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_lane_major_copies_the_block_record_lane_by_lane(compiled):
+    """The lanes' wheel records gathered from the kernel's block-major record: equal values,
+    the P, Q and flange rows contiguous, also when lane 0 stops first (fewer rows than the
+    others) and across two blocks (gathered block by block)."""
+    import numpy as np
+
+    from railwind.physics.batched import BatchSimulator, W
+    from railwind.physics.equations import W_FLANGE, W_P, W_Q
+
+    first = [MIXED[2], MIXED[0], MIXED[5], MIXED[3]]  # lane 0 overturns at 2.5 s
+    cases = first + [MIXED[k % 6].replace(seed=200 + k) for k in range(W + 2 - len(first))]
+    runs = [batch_mod.prepare_case(c, keep_states=False) for c in cases]
+    chunks = BatchSimulator([r.sim for r in runs], threads=1).advance(
+        runs[0].n_steps,
+        [r.speed_ms for r in runs],
+        [r.kappa_1m for r in runs],
+        [r.cant_rad for r in runs],
+        record_every=1,
+        record_state=False,
+    )
+    assert chunks[0].wheel.shape[0] < chunks[1].wheel.shape[0]
+    got = [c for i in range(0, len(chunks), W) for c in batch_mod.lane_major(chunks[i : i + W])]
+    for c, g in zip(chunks, got, strict=True):
+        np.testing.assert_array_equal(g.wheel, c.wheel)
+        assert all(g.wheel[:, r, :].flags.c_contiguous for r in (W_P, W_Q, W_FLANGE))
+        assert g.aero is c.aero and g.status == c.status
+    # lane-major records (a contiguous chunk each) are left as they are
+    plain = [c.__class__(**{**c.__dict__, "wheel": np.ascontiguousarray(c.wheel)}) for c in chunks[:3]]
+    assert all(a is b for a, b in zip(batch_mod.lane_major(plain), plain, strict=True))

@@ -25,7 +25,10 @@ import contextlib
 import functools
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from typing import Any
+
+from numba import njit
 
 from railwind.analysis.case import Case, case_record, prepare_case, run_case
 from railwind.errors import ParameterError
@@ -181,6 +184,7 @@ def run_batch(
     for group in runs.values():
         t0, c0 = time.perf_counter(), time.process_time()
         chunks = _advance([run for _, run, _, _ in group], threads)
+        chunks = [c for i in range(0, len(chunks), _block()) for c in lane_major(chunks[i : i + _block()])]
         # each lane's share of the kernel call, plus its own setup, in its meta times
         wall, cpu = (time.perf_counter() - t0) / len(group), (time.process_time() - c0) / len(group)
         for (i, run, w_prep, c_prep), chunk in zip(group, chunks, strict=True):
@@ -195,6 +199,19 @@ def run_batch(
                     meta={"batch": len(group)} if len(group) >= least else None,
                 )
     return records  # type: ignore[return-value]
+
+
+@njit(cache=True, nogil=True)
+def _gather(block, rows, out):  # pragma: no cover
+    """``out[v, q, i, k] = block[v, i, q, k]`` for the ``rows[v]`` rows of each lane v, the
+    lanes innermost (adjacent in the buffer)."""
+    n_lanes, n_rows, n_q, n_k = block.shape
+    for i in range(n_rows):
+        for q in range(n_q):
+            for k in range(n_k):
+                for v in range(n_lanes):
+                    if i < rows[v]:
+                        out[v, q, i, k] = block[v, i, q, k]
 
 
 def _advance(runs: list[Any], threads: int) -> list[Any]:
@@ -213,6 +230,66 @@ def _advance(runs: list[Any], threads: int) -> list[Any]:
         record_every=first.record_every,
         record_state=first.record_state,
     )
+
+
+def lane_major(chunks: list[Any]) -> list[Any]:
+    """The chunks with each lane's wheel record (n, 5, 8) copied to lane-major memory, all lanes
+    in one pass, where the lanes' records are views of one buffer at a constant lane stride (the
+    batched kernel's block-major record, lanes interleaved value by value); others are returned
+    as they are.
+
+    The wheel record is then a (5, n, 8) block per lane viewed as (n, 5, 8): its rows P, Q and
+    flange (what the criteria read) are contiguous (n, 8) arrays, which
+    :meth:`~railwind.simulation.PreparedRun.finish` takes without a copy. Copied lane by lane
+    instead, each lane's copy would read every cache line of the whole block (eight lanes' values
+    per line), once per lane. The values are the same.
+    """
+    import numpy as np
+
+    views = [c.wheel for c in chunks]
+    if len(views) < 2 or not _regular(views):
+        return chunks
+    first = views[0]
+    step = views[1].__array_interface__["data"][0] - first.__array_interface__["data"][0]
+    rows = max(v.shape[0] for v in views)
+    # every lane as one strided (lanes, rows, 5, 8) view of the buffer (checked by _regular)
+    block = np.lib.stride_tricks.as_strided(
+        first, shape=(len(views), rows, *first.shape[1:]), strides=(step, *first.strides), writeable=False
+    )
+    out = np.empty((len(views), first.shape[1], rows, first.shape[2]))
+    n_rows = np.array([v.shape[0] for v in views], dtype=np.int64)
+    _gather(block, n_rows, out)
+    return [replace(c, wheel=out[v, :, : n_rows[v], :].transpose(1, 0, 2)) for v, c in enumerate(chunks)]
+
+
+def _regular(views: list[Any]) -> bool:
+    """The views share a base buffer, shape tail and strides, and start at a constant stride
+    from one another, and none is contiguous already (then there is nothing to gain)."""
+    first = views[0]
+    if first.flags.c_contiguous or first.ndim != 3 or first.base is None:
+        return False
+    addr = [v.__array_interface__["data"][0] for v in views]
+    step = addr[1] - addr[0]
+    base = first.base
+    while getattr(base, "base", None) is not None:
+        base = base.base
+    lo = base.__array_interface__["data"][0]
+    hi = lo + base.nbytes
+    for i, v in enumerate(views):
+        if v.strides != first.strides or v.shape[1:] != first.shape[1:] or addr[i] != addr[0] + i * step:
+            return False
+        if v.dtype != first.dtype or min(v.strides) <= 0:
+            return False
+    # the whole strided block (every lane at the most rows of any) lies inside the buffer
+    shape = (max(v.shape[0] for v in views), *first.shape[1:])
+    span = sum((n - 1) * st for n, st in zip(shape, first.strides, strict=True))
+    return step > 0 and addr[0] >= lo and addr[-1] + span + first.itemsize <= hi
+
+
+def _block() -> int:
+    from railwind.physics.batched import W
+
+    return W
 
 
 def _raiser(exc: BaseException) -> Callable[[], Any]:
