@@ -187,3 +187,26 @@ def test_wind_to_property_validates():
     assert sim.wind_to == -1
     with pytest.raises(ParameterError, match=r"wind_to=0 is not allowed"):
         sim.wind_to = 0
+
+
+def test_runs_of_one_seed_share_rails_and_turbulence_as_fresh_draws():
+    """The rails and turbulence of a seed are drawn once and kept for the next runs of that seed
+    (a risk study's two wind directions): the same values as a fresh draw, shared read-only,
+    and other seeds get their own."""
+    from railwind import simulation
+
+    kw = dict(speed_kmh=120.0, wind_speed_ms=12.0, irregularities="high", eval_length_m=50.0)
+    a, b = (simulation.prepare_simulation(seed=11, wind_to=wt, **kw) for wt in (1, -1))
+    c = simulation.prepare_simulation(seed=12, wind_to=1, **kw)
+    assert a.sim.irregularities is b.sim.irregularities
+    assert not np.array_equal(a.sim.irregularities.values, c.sim.irregularities.values)
+    assert not a.sim.irregularities.values.flags.writeable
+    simulation._profile.cache_clear()
+    simulation._turbulence.cache_clear()
+    fresh = simulation.prepare_simulation(seed=11, wind_to=-1, **kw)
+    assert fresh.sim.irregularities is not b.sim.irregularities
+    np.testing.assert_array_equal(fresh.sim.irregularities.values, b.sim.irregularities.values)
+    np.testing.assert_array_equal(fresh.sim.irregularities.slopes, b.sim.irregularities.slopes)
+    for name in ("along_ms", "vertical_ms"):
+        np.testing.assert_array_equal(getattr(fresh.sim.wind, name), getattr(b.sim.wind, name))
+        np.testing.assert_array_equal(getattr(a.sim.wind, name), getattr(b.sim.wind, name))

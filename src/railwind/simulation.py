@@ -11,6 +11,7 @@ irregularity realisation at every speed.
 from __future__ import annotations
 
 import copy
+import functools
 import json
 import math
 from collections.abc import Callable
@@ -374,10 +375,8 @@ def prepare_simulation(
     if n_steps < 1:
         raise ParameterError(f"duration_s={opts.duration_s!r} is shorter than one step dt_s={dt}")
 
-    seq = np.random.SeedSequence(opts.seed)
-    rng_irr, rng_wind = (np.random.default_rng(s) for s in seq.spawn(2))
-    sim = _start(opts, params, sw, dt, duration, rng_irr, speed_ms, kappa, check_dt)
-    sim.wind, turbulence = _wind_input(opts, duration, t_wind, t_window, rng_wind, wind_series)
+    sim = _start(opts, params, sw, dt, duration, speed_ms, kappa, check_dt)
+    sim.wind, turbulence = _wind_input(opts, duration, t_wind, t_window, opts.seed, wind_series)
     # the settings as run: switch-set defaults resolved, the actual duration and step
     config = opts.to_dict()
     config.update(turbulence=turbulence, wind_mode=sw.wind_mode, wind_to=sw.wind_to, creep=sw.creep)
@@ -418,7 +417,6 @@ def _start(
     sw: ModelSwitches,
     dt: float,
     duration: float,
-    rng_irr: np.random.Generator,
     speed_ms: float,
     kappa: float,
     check_dt: bool,
@@ -434,14 +432,7 @@ def _start(
         )
         + TRACK_MARGIN_M
     )
-    profile = generate_irregularities(
-        opts.irregularities,
-        rng_irr,
-        track_len,
-        ramp_start_m=RAMP_START_M,
-        ramp_length_m=RAMP_LENGTH_M,
-        channels=sw.irregularity_channels,
-    )
+    profile = _profile(opts.irregularities, opts.seed, track_len, sw.irregularity_channels)
     sim = Simulator(params, sw, dt, profile, load_aero_table(opts.aero_table))
     if sw.initial_state == "equilibrium":
         sim.x = sim.equilibrium(speed_ms, kappa, opts.cant_rad)
@@ -455,12 +446,44 @@ def _start(
     return sim
 
 
+def _rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """The generators of a run's irregularities and turbulence: ``SeedSequence(seed).spawn(2)``."""
+    irr, wind = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(irr), np.random.default_rng(wind)
+
+
+# The rails and the turbulence of a seed, kept for the next runs of the same seed: a Monte Carlo
+# study runs every seed in both wind directions (common random numbers), one after the other,
+# and the inverse FFTs are about 10 ms of a run's 20 ms set-up. The functions are pure (a fresh
+# generator from the seed each time), so a kept result is the one a new draw would give; the
+# arrays are read-only (shared by the runs).
+@functools.lru_cache(maxsize=4)
+def _profile(level: str, seed: int, track_len: float, channels: str) -> IrregularityProfile:
+    """The rails of a run (:func:`~railwind.physics.irregularities.generate_irregularities`)."""
+    return generate_irregularities(
+        level,
+        _rngs(seed)[0],
+        track_len,
+        ramp_start_m=RAMP_START_M,
+        ramp_length_m=RAMP_LENGTH_M,
+        channels=channels,
+    )
+
+
+@functools.lru_cache(maxsize=4)
+def _turbulence(U: float, duration_s: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """u(t), w(t) of a run (:func:`~railwind.physics.wind.generate_turbulence`), read-only."""
+    u, w = generate_turbulence(U, duration_s, WIND_DT_S, _rngs(seed)[1])
+    u.flags.writeable = w.flags.writeable = False
+    return u, w
+
+
 def _wind_input(
     opts: RunOptions,
     duration: float,
     t_wind: float,
     t_window: float,
-    rng_wind: np.random.Generator | None,
+    seed: int | None,
     wind_series: Callable | None,
 ) -> tuple[WindInput, bool]:
     """The wind over the whole run and whether it carries turbulence."""
@@ -479,7 +502,7 @@ def _wind_input(
     if U == 0:
         return WindInput.calm(), opts.turbulence
     if opts.turbulence:
-        u, w = generate_turbulence(U, tw[-1], WIND_DT_S, rng_wind)
+        u, w = _turbulence(U, float(tw[-1]), seed)
         u, w = u[:nw], w[:nw]
     else:
         u, w = np.zeros(nw), np.zeros(nw)
