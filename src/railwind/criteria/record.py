@@ -89,6 +89,10 @@ class LoadRecord:
     ) -> LoadRecord:
         """Validate full-run arrays and keep the samples with start <= t <= end.
 
+        The record's arrays are read-only views of the window of the inputs (no copy where an
+        input is a float64 array already): change an input after this call and the record,
+        and the quantities it has cached, no longer agree.
+
         Parameters
         ----------
         t_s : array_like, shape (n,)
