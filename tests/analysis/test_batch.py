@@ -167,7 +167,7 @@ def test_lane_major_copies_the_block_record_lane_by_lane(compiled):
         record_state=False,
     )
     assert chunks[0].wheel.shape[0] < chunks[1].wheel.shape[0]
-    got = [c for i in range(0, len(chunks), W) for c in batch_mod.lane_major(chunks[i : i + W])]
+    got = batch_mod.lane_major(chunks)
     for c, g in zip(chunks, got, strict=True):
         np.testing.assert_array_equal(g.wheel, c.wheel)
         assert all(g.wheel[:, r, :].flags.c_contiguous for r in (W_P, W_Q, W_FLANGE))

@@ -183,8 +183,7 @@ def run_batch(
     least = min_lanes()
     for group in runs.values():
         t0, c0 = time.perf_counter(), time.process_time()
-        chunks = _advance([run for _, run, _, _ in group], threads)
-        chunks = [c for i in range(0, len(chunks), _block()) for c in lane_major(chunks[i : i + _block()])]
+        chunks = lane_major(_advance([run for _, run, _, _ in group], threads))
         # each lane's share of the kernel call, plus its own setup, in its meta times
         wall, cpu = (time.perf_counter() - t0) / len(group), (time.process_time() - c0) / len(group)
         for (i, run, w_prep, c_prep), chunk in zip(group, chunks, strict=True):
@@ -233,10 +232,10 @@ def _advance(runs: list[Any], threads: int) -> list[Any]:
 
 
 def lane_major(chunks: list[Any]) -> list[Any]:
-    """The chunks with each lane's wheel record (n, 5, 8) copied to lane-major memory, all lanes
-    in one pass, where the lanes' records are views of one buffer at a constant lane stride (the
-    batched kernel's block-major record, lanes interleaved value by value); others are returned
-    as they are.
+    """The chunks with each lane's wheel record (n, 5, 8) copied to lane-major memory, a block of
+    the kernel's :data:`~railwind.physics.batched.W` lanes at a time in one pass, where the
+    block's records are views of one buffer at a constant lane stride (the batched kernel's
+    block-major record, lanes interleaved value by value); others are returned as they are.
 
     The wheel record is then a (5, n, 8) block per lane viewed as (n, 5, 8): its rows P, Q and
     flange (what the criteria read) are contiguous (n, 8) arrays, which
@@ -244,6 +243,13 @@ def lane_major(chunks: list[Any]) -> list[Any]:
     instead, each lane's copy would read every cache line of the whole block (eight lanes' values
     per line), once per lane. The values are the same.
     """
+    from railwind.physics.batched import W
+
+    return [c for i in range(0, len(chunks), W) for c in _lane_major_block(chunks[i : i + W])]
+
+
+def _lane_major_block(chunks: list[Any]) -> list[Any]:
+    """:func:`lane_major` of the chunks of one block."""
     import numpy as np
 
     views = [c.wheel for c in chunks]
@@ -284,12 +290,6 @@ def _regular(views: list[Any]) -> bool:
     shape = (max(v.shape[0] for v in views), *first.shape[1:])
     span = sum((n - 1) * st for n, st in zip(shape, first.strides, strict=True))
     return step > 0 and addr[0] >= lo and addr[-1] + span + first.itemsize <= hi
-
-
-def _block() -> int:
-    from railwind.physics.batched import W
-
-    return W
 
 
 def _raiser(exc: BaseException) -> Callable[[], Any]:
