@@ -75,7 +75,8 @@ def keep_freed_memory() -> bool:
     blocks that large back to the system, so every batch would touch fresh pages again, and a
     first touch costs about 30 µs per 4 KB page on this VM (``benchmarks/bench_core.py``
     measures it). Measured on a 32-lane batch of ``railwind risk``: 1.6 s of 6.7 s per batch. The
-    price is a worker that keeps its peak heap (about 1 GB at 32 lanes of 1000 m) until it exits.
+    price is a worker that keeps its peak heap (about 1.5 GB at 32 lanes of 1000 m: the record
+    and its lane-major copy, :func:`lane_major`) until it exits.
     """
     import ctypes
     import ctypes.util
