@@ -1,0 +1,38 @@
+"""The outcome table written before the kernel merges (code fingerprint 9fd6c438) against the
+current code (8f16066f): 32 random (seed, action) rows replayed and compared key by key.
+
+    PYTHONPATH=$PWD/src python agents/results/v1_staged/verify_table_migration.py
+
+(run before the table was renamed to the current fingerprint's name; it reads the renamed file.)
+"""
+
+import time
+
+import numpy as np
+import pandas as pd
+
+from agents.outcomes import ROW_KEYS, OutcomeTable
+
+OLD = "agents/data/outcomes/speedadvisory_v1_level1_edbf133ebacc.csv.gz"  # was ..._74bc08214683
+old = pd.read_csv(OLD)
+rng = np.random.default_rng(0)
+sample = old.iloc[rng.choice(len(old), 32, replace=False)]
+cfg = {"level": 1, "reward_cost_weight": 0.0}
+t = OutcomeTable("railwind/SpeedAdvisory-v1", cfg, None, lanes=16, threads=1)
+t0 = time.perf_counter()
+t.ensure([(int(r.seed), np.array([r.action], dtype=np.float32)) for r in sample.itertuples()])
+print("replay s", time.perf_counter() - t0, t.replay_steps)
+bad = 0
+for r in sample.to_dict("records"):
+    new = t.row(r["seed"], np.array([r["action"]], dtype=np.float32))
+    for k in ROW_KEYS:
+        a, b = r[k], new[k]
+        same = (
+            (a == b or (a != a and b != b))
+            if isinstance(a, float) and isinstance(b, float)
+            else str(a) == str(b)
+        )
+        if not same:
+            bad += 1
+            print("DIFF", r["seed"], r["action"], k, a, b)
+print("pairs", len(sample), "diffs", bad)
