@@ -3,7 +3,8 @@ current code (8f16066f): 32 random (seed, action) rows replayed and compared key
 
     PYTHONPATH=$PWD/src python agents/results/v1_staged/verify_table_migration.py
 
-(run before the table was renamed to the current fingerprint's name; it reads the renamed file.)
+Run twice: before the first rename (fingerprint 8f16066f, kernel merges) and after the second
+(635ba01e: main's env change that drops the info key "reward", which no row reads).
 """
 
 import time
@@ -13,7 +14,7 @@ import pandas as pd
 
 from agents.outcomes import ROW_KEYS, OutcomeTable
 
-OLD = "agents/data/outcomes/speedadvisory_v1_level1_edbf133ebacc.csv.gz"  # was ..._74bc08214683
+OLD = "agents/data/outcomes/speedadvisory_v1_level1_cee58fb3cc5d.csv.gz"  # was ..._74bc08214683, then ..._edbf133ebacc
 old = pd.read_csv(OLD)
 rng = np.random.default_rng(0)
 sample = old.iloc[rng.choice(len(old), 32, replace=False)]
