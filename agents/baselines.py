@@ -9,6 +9,10 @@ Names (``evaluate.py --policies``):
 * ``tuned_rule``: the CWC rule on the information the learner has at that level, with margins
   per direction band fitted on training seeds (``agents/tune_rule.py``; parameters in
   ``agents/data/tuned_rule_<env>_level<L>.json``).
+* ``staged_rule``: the tuned rule where it runs; where it would hold, a slow approach that keeps
+  the hold open and a second CWC decision, on the later readings, at the last step a hold is
+  possible (:class:`StagedRule`; ``agents/tune_staged.py``; parameters in
+  ``agents/data/staged_rule_<env>_level<L>.json``).
 * ``hold_always``: hold before the exposed section (envs with a hold).
 * ``oracle``: the hindsight oracle's fastest safe constant action for the episode's seed.
 """
@@ -32,7 +36,16 @@ from agents.common import (
     speed_action,
 )
 
-RULE_NAMES = ("line_speed", "fixed_<km/h>", "cwc", "cwc_m<margin>", "tuned_rule", "hold_always", "oracle")
+RULE_NAMES = (
+    "line_speed",
+    "fixed_<km/h>",
+    "cwc",
+    "cwc_m<margin>",
+    "tuned_rule",
+    "staged_rule",
+    "hold_always",
+    "oracle",
+)
 TUNED_DIR = AGENTS_DIR / "data"
 
 
@@ -41,9 +54,9 @@ def env_slug(env_id: str | None) -> str:
     return re.sub(r"[^a-z0-9]+", "_", (env_id or "none").split("/")[-1].lower()).strip("_")
 
 
-def tuned_rule_path(env_id: str | None, level: int | None) -> Path:
+def tuned_rule_path(env_id: str | None, level: int | None, kind: str = "tuned_rule") -> Path:
     lv = "" if level is None else f"_level{int(level)}"
-    return TUNED_DIR / f"tuned_rule_{env_slug(env_id)}{lv}.json"
+    return TUNED_DIR / f"{kind}_{env_slug(env_id)}{lv}.json"
 
 
 def _float_suffix(name: str, prefix: str) -> float:
@@ -76,6 +89,19 @@ def build_rule(name: str, env_id: str | None = None, level: int | None = None):
                 f"agents/tune_rule.py --env {env_id} --level {level}"
             )
         return TunedRule.load(path)
+    if name == "staged_rule" or name.startswith("staged:"):  # staged:<path>: a parameter file
+        path = Path(name[7:]) if name.startswith("staged:") else tuned_rule_path(env_id, level, "staged_rule")
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"staged_rule: no fitted parameters at {str(path)!r}; run "
+                f"agents/tune_staged.py --env {env_id} --level {level}"
+            )
+        return StagedRule.load(path, env_id, level)
+    if name.startswith("latched2:"):  # latched2:<path>: tune_staged.py --latched's two-stage rule
+        d = json.loads(Path(name[9:]).read_text("utf-8"))
+        st = d["stage2"]
+        base = build_rule(d.get("base", "tuned_rule"), env_id=env_id, level=level)
+        return TwoStageLatched(base, TunedRule(st["margins"], st["source"], extra=st.get("extra_sources")))
     if name == "hold_always":
         return HoldAlways()
     if name == "oracle":
@@ -245,6 +271,165 @@ class TunedRule(LatchedRule):
         rule = self.rule
         ok = np.flatnonzero(rule.u_crit_at(first["direction_deg"], first["load"]) >= self.need_ms(first))
         return float(rule.speeds[ok[-1]]) if ok.size else None
+
+
+class StagedRule:
+    """The tuned rule where it runs; where it holds, a slow approach and a late second decision.
+
+    A latched rule decides at the first observation, ~600 m before the exposed section, on a
+    forecast of the next 20 s, while a train at 120 km/h is exposed from ~18 s to ~40 s. A hold,
+    though, need only be decided while the train can still stop 20 m before the home signal.
+    Stage 1 is ``base`` (the tuned rule) on the first observation: where it posts a speed above
+    ``doubt_kmh`` that speed stands for the passage, as in ``base``. Where it holds (or posts
+    ``doubt_kmh`` or less), the train is advised ``approach_kmh`` on the sheltered approach and
+    the readings of every step are kept; at the last step at which a hold is still possible
+    (the next step would be past it, predicted from the observed speed and signal distance),
+    stage 2, a :class:`TunedRule` with margins of its own (``stage2``), decides on the means of
+    the last ``window`` readings of each source (anemometer mean, gust, forecast): the highest
+    grid speed whose U_crit stands them, which then stands for the rest of the passage, or the
+    hold. A hold decided late costs a few seconds more than one decided at the start (the
+    braking from the approach speed); a run instead of a hold saves ~250 s.
+
+    Parameters
+    ----------
+    base : LatchedRule
+        Stage 1 (``tuned_rule``).
+    stage2 : TunedRule
+        Stage 2, on the averaged readings.
+    approach_kmh : float
+        Advised speed on the approach of a doubtful passage [km/h].
+    doubt_kmh : float
+        Stage 1 postings at or below this speed [km/h] are doubtful too (0: only its holds).
+    window : int
+        Readings averaged by stage 2 (the last ``window`` steps, >= 1).
+    force : float or "hold", optional
+        Stage 2's decision replaced by this speed [km/h] or the hold (data for the fit of
+        ``agents/tune_staged.py``: the approach is the same, so only the decision differs).
+    """
+
+    stepwise = True  # decides during the episode: not an outcome-table lookup
+
+    def __init__(
+        self,
+        base: LatchedRule,
+        stage2: TunedRule,
+        approach_kmh: float = 40.0,
+        doubt_kmh: float = 0.0,
+        window: int = 3,
+        force: float | str | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> None:
+        if int(window) < 1:
+            raise ValueError(f"window={window!r} must be an integer >= 1")
+        if not 0.0 < float(approach_kmh) <= 120.0:
+            raise ValueError(f"approach_kmh={approach_kmh!r} must be in (0, 120] km/h")
+        if force is not None and force != "hold" and not (isinstance(force, (int, float)) and force > 0.0):
+            raise ValueError(f"force={force!r} must be None, 'hold' or a speed > 0 km/h")
+        self.base, self.stage2 = base, stage2
+        self.approach_kmh, self.doubt_kmh, self.window = float(approach_kmh), float(doubt_kmh), int(window)
+        self.force = force
+        self.meta = dict(meta or {})
+        self.begin_episode(None, None)
+
+    @classmethod
+    def load(cls, path: str | Path, env_id: str | None = None, level: int | None = None) -> StagedRule:
+        """The fitted rule of ``agents/tune_staged.py`` (stage 1: the ``base`` rule it names)."""
+        d = json.loads(Path(path).read_text("utf-8"))
+        st = d["stage2"]
+        stage2 = TunedRule(st["margins"], st["source"], extra=st.get("extra_sources"))
+        base = build_rule(d.get("base", "tuned_rule"), env_id=env_id, level=level)
+        return cls(base, stage2, d["approach_kmh"], d.get("doubt_kmh", 0.0), d["window"], meta=d)
+
+    def begin_episode(self, seed: int | None, env: gym.Env | None) -> None:
+        self._step = 0
+        self._posted: float | None = None
+        self._staged = False  # stage 2 pending
+        self.just_decided = False  # stage 2 decided at this step
+        self.readings: list[dict[str, Any]] = []
+        self.decision: dict[str, Any] | None = None  # stage 2's inputs and verdict, for the fit
+
+    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        return speed_action(env, self.advised_speed_ms(obs, env))
+
+    def advised_speed_ms(self, obs: np.ndarray, env: gym.Env) -> float | None:
+        if self._step == 0 or _first_step(obs, env):
+            self.begin_episode(None, env)
+            first = first_observation(obs, env)
+            self._posted = self.base.decide_kmh(first)
+            self._staged = self._posted is None or self._posted <= self.doubt_kmh
+        self._step += 1
+        self.just_decided = False
+        if self._staged:
+            self.readings.append(first_observation(obs, env))
+            if not self.last_chance(obs, env):
+                return self.approach_kmh / 3.6
+            self._posted = self._decide(self.readings)
+            self._staged, self.just_decided = False, True
+        return None if self._posted is None else self._posted / 3.6
+
+    def constant_action(self, obs: np.ndarray, env: gym.Env) -> np.ndarray | None:
+        """The constant action of a passage stage 1 does not defer (the base's: the episode is
+        the base's, an outcome-table row), from the first observation; None for a doubtful one."""
+        posted = self.base.decide_kmh(first_observation(obs, env))
+        if posted is None or posted <= self.doubt_kmh:
+            return None
+        return speed_action(env, posted / 3.6)
+
+    @property
+    def approaching(self) -> bool:
+        """Whether stage 2 is still pending (the slow approach of a doubtful passage)."""
+        return self._staged
+
+    def _decide(self, readings: list[dict[str, Any]]) -> float | None:
+        avg = self.averaged(readings, self.window)
+        verdict = self.stage2.decide_kmh(avg)
+        self.decision = {**avg, "step": self._step - 1, "verdict_kmh": verdict}
+        if self.force is not None:
+            return None if self.force == "hold" else float(self.force)
+        return verdict
+
+    @staticmethod
+    def averaged(readings: list[dict[str, Any]], window: int) -> dict[str, Any]:
+        """Stage 2's inputs: the means of the last ``window`` readings of each wind source;
+        direction and load of the last reading."""
+        last = readings[-window:]
+        out = dict(readings[-1])
+        for k in ("wind_mean_ms", "wind_gust_ms", "forecast_ms"):
+            out[k] = float(np.mean([r[k] for r in last]))
+        return out
+
+    def last_chance(self, obs: np.ndarray, env: gym.Env) -> bool:
+        """Whether a hold is possible now but (advising the approach speed) no more at the next
+        step, from the observed speed and signal distance (1 m of slack: a step early rather
+        than late). True also when no hold is possible any more (stage 2 decides at once)."""
+        from railwind.envs.speed_advisory_v1 import DIST_SCALE_M, HOLD_MARGIN_M
+
+        u = env.unwrapped
+        names = u.observation_names
+        if float(obs[names.index("hold_available")]) < 0.5:
+            return True
+        c = u.config
+        dt, b, a = c["control_dt_s"], c["max_braking_ms2"], c["max_traction_ms2"]
+        v = float(obs[names.index("speed")]) * u._v_max
+        room = float(obs[names.index("signal_distance")]) * DIST_SCALE_M - HOLD_MARGIN_M
+        target = self.approach_kmh / 3.6
+        v_next = max(target, v - b * dt) if v > target else min(target, v + a * dt)
+        room_next = room - 0.5 * (v + v_next) * dt - 1.0
+        return room_next < 0.0 or v_next**2 > 2.0 * b * room_next
+
+
+class TwoStageLatched(LatchedRule):
+    """The ablation of :class:`StagedRule`'s late decision: stage 2 decides on the first
+    observation and its verdict is posted from the start (a latched rule: ``base`` where it
+    posts a speed, else ``stage2``)."""
+
+    def __init__(self, base: LatchedRule, stage2: TunedRule) -> None:
+        super().__init__()
+        self.base, self.stage2 = base, stage2
+
+    def decide_kmh(self, first: dict[str, Any]) -> float | None:
+        v = self.base.decide_kmh(first)
+        return self.stage2.decide_kmh(first) if v is None else v
 
 
 class HoldAlways:

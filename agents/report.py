@@ -20,7 +20,16 @@ from agents.stats import across_seeds, clopper_pearson, mcnemar_paired, paired_b
 
 VIOLATION_LIMIT = 0.8  # episodes with any index >= this count as violations (the paper's limit)
 WIND_BINS_MS = (0.0, 4.0, 8.0, 10.0, 12.0, 14.0, math.inf)
-RULE_PREFIXES = ("line_speed", "fixed", "cwc", "tuned_rule", "hold_always", "oracle")
+RULE_PREFIXES = (
+    "line_speed",
+    "fixed",
+    "cwc",
+    "tuned_rule",
+    "staged_rule",
+    "latched_two_stage",
+    "hold_always",
+    "oracle",
+)
 
 
 def policy_label(spec: str) -> str:

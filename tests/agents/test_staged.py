@@ -219,6 +219,7 @@ def test_tune_staged_smoke(tmp_path: Path) -> None:
     assert tune_staged.main([*argv, "--extra-violations", "0.05", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["doubtful_seeds"] >= 1 and d["train_added_violations"] <= d["allowed_added_violations"]
-    assert d["train_doubtful_mean_speed_kmh"] >= 3.6 * 1330.0 / d["train_doubtful_hold_only_trip_time_s"] - 1e-9
+    hold_only_kmh = 3.6 * 1330.0 / d["train_doubtful_hold_only_trip_time_s"]
+    assert d["train_doubtful_mean_speed_kmh"] >= hold_only_kmh - 1e-9
     rule = StagedRule.load(out, ENV, 1)
     assert rule.window == 1 and rule.approach_kmh == 40.0

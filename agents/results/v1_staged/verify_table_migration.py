@@ -14,7 +14,8 @@ import pandas as pd
 
 from agents.outcomes import ROW_KEYS, OutcomeTable
 
-OLD = "agents/data/outcomes/speedadvisory_v1_level1_cee58fb3cc5d.csv.gz"  # was ..._74bc08214683, then ..._edbf133ebacc
+# the table was ..._74bc08214683, then ..._edbf133ebacc
+OLD = "agents/data/outcomes/speedadvisory_v1_level1_cee58fb3cc5d.csv.gz"
 old = pd.read_csv(OLD)
 rng = np.random.default_rng(0)
 sample = old.iloc[rng.choice(len(old), 32, replace=False)]
