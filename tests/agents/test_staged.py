@@ -223,3 +223,16 @@ def test_tune_staged_smoke(tmp_path: Path) -> None:
     assert d["train_doubtful_mean_speed_kmh"] >= hold_only_kmh - 1e-9
     rule = StagedRule.load(out, ENV, 1)
     assert rule.window == 1 and rule.approach_kmh == 40.0
+
+
+def test_two_stage_latched_asks_stage_two_only_where_the_base_holds() -> None:
+    from agents.baselines import TwoStageLatched
+
+    first = {"wind_mean_ms": 9.0, "wind_gust_ms": 12.0, "forecast_ms": 11.0, "direction_deg": 90.0}
+    first["load"] = "empty"
+    holds = TunedRule([50.0] * 4)  # (1 + 50) * 9 m/s: nothing stands it
+    runs = TunedRule([-1.0] * 4)  # every source off: the top speed
+    assert holds.decide_kmh(first) is None and runs.decide_kmh(first) == 120.0
+    assert TwoStageLatched(holds, runs).decide_kmh(first) == 120.0
+    assert TwoStageLatched(runs, holds).decide_kmh(first) == 120.0  # the base runs: stage 2 unasked
+    assert TwoStageLatched(holds, holds).decide_kmh(first) is None
