@@ -6,12 +6,12 @@ hyperparams:
   train_env_config:
     wind_climate: uniform
   wrapper_kwargs:
-    mode: residual_hold
-    residual_rule: cwc_m0.65
+    mode: residual_staged
+    residual_rule: staged_rule
     residual_scale: 0.3
-    hold_bias: 0.5
+    hold_bias: 0.25
   n_envs: 16
-  n_timesteps: 81920
+  n_timesteps: 150000
   policy: MlpPolicy
   normalize:
     norm_obs: true
