@@ -25,12 +25,15 @@ import contextlib
 import functools
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from typing import Any
+
+from numba import njit
 
 from railwind.analysis.case import Case, case_record, prepare_case, run_case
 from railwind.errors import ParameterError
 
-#: Cases per batch: one block of the kernel's :data:`~railwind.physics.batched.W` = 32 lanes (a
+#: Cases per batch: two blocks of the kernel's :data:`~railwind.physics.batched.W` = 16 lanes (a
 #: lane's cost is flat from one full block up on one thread; a batch's records, ~24 MB per
 #: 1000 m lane at 120 km/h, stay below 1 GB per worker).
 DEFAULT_BATCH_SIZE = 32
@@ -60,6 +63,30 @@ LANE_FIELDS = (
     "wind_mode",
     "kick_mm",
 )
+
+
+@functools.lru_cache(maxsize=1)
+def keep_freed_memory() -> bool:
+    """Keep freed memory in this process's heap from now on (glibc ``mallopt``: no ``mmap`` for
+    large blocks, no trimming); True if it took effect (False where glibc is not there).
+
+    A batch allocates its lanes' records (about 24 MB per 1000 m lane at 120 km/h) and its
+    criteria temporaries of the same size, and frees them at the end of the batch; glibc hands
+    blocks that large back to the system, so every batch would touch fresh pages again, and a
+    first touch costs about 30 µs per 4 KB page on this VM (``benchmarks/bench_core.py``
+    measures it). Measured on a 32-lane batch of ``railwind risk``: 1.6 s of 6.7 s per batch. The
+    price is a worker that keeps its peak heap (about 1.5 GB at 32 lanes of 1000 m: the record
+    and its lane-major copy, :func:`lane_major`) until it exits.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"))
+        m_trim_threshold, m_mmap_max = -1, -4
+        return bool(libc.mallopt(m_mmap_max, 0)) and bool(libc.mallopt(m_trim_threshold, 2**31 - 1))
+    except (OSError, AttributeError, TypeError):
+        return False
 
 
 def check_batch_size(batch_size: Any) -> int:
@@ -140,6 +167,7 @@ def run_batch(
         with _naming(cases[0]):
             rrd = None if rrd_paths is None else rrd_paths[0]
             return [run_case(cases[0], rrd_path=rrd, rrd_unsafe_only=rrd_unsafe_only)]
+    keep_freed_memory()
     rrd_paths = list(rrd_paths) if rrd_paths is not None else [None] * len(cases)
     records: list[dict[str, Any] | None] = [None] * len(cases)
     runs: dict[tuple, list[tuple[int, Any, float, float]]] = {}
@@ -156,7 +184,7 @@ def run_batch(
     least = min_lanes()
     for group in runs.values():
         t0, c0 = time.perf_counter(), time.process_time()
-        chunks = _advance([run for _, run, _, _ in group], threads)
+        chunks = lane_major(_advance([run for _, run, _, _ in group], threads))
         # each lane's share of the kernel call, plus its own setup, in its meta times
         wall, cpu = (time.perf_counter() - t0) / len(group), (time.process_time() - c0) / len(group)
         for (i, run, w_prep, c_prep), chunk in zip(group, chunks, strict=True):
@@ -171,6 +199,19 @@ def run_batch(
                     meta={"batch": len(group)} if len(group) >= least else None,
                 )
     return records  # type: ignore[return-value]
+
+
+@njit(cache=True, nogil=True)
+def _gather(block, rows, out):  # pragma: no cover
+    """``out[v, q, i, k] = block[v, i, q, k]`` for the ``rows[v]`` rows of each lane v, the
+    lanes innermost (adjacent in the buffer)."""
+    n_lanes, n_rows, n_q, n_k = block.shape
+    for i in range(n_rows):
+        for q in range(n_q):
+            for k in range(n_k):
+                for v in range(n_lanes):
+                    if i < rows[v]:
+                        out[v, q, i, k] = block[v, i, q, k]
 
 
 def _advance(runs: list[Any], threads: int) -> list[Any]:
@@ -189,6 +230,67 @@ def _advance(runs: list[Any], threads: int) -> list[Any]:
         record_every=first.record_every,
         record_state=first.record_state,
     )
+
+
+def lane_major(chunks: list[Any]) -> list[Any]:
+    """The chunks with each lane's wheel record (n, 5, 8) copied to lane-major memory, a block of
+    the kernel's :data:`~railwind.physics.batched.W` lanes at a time in one pass, where the
+    block's records are views of one buffer at a constant lane stride (the batched kernel's
+    block-major record, lanes interleaved value by value); others are returned as they are.
+
+    The wheel record is then a (5, n, 8) block per lane viewed as (n, 5, 8): its rows P, Q and
+    flange (what the criteria read) are contiguous (n, 8) arrays, which
+    :meth:`~railwind.simulation.PreparedRun.finish` takes without a copy. Copied lane by lane
+    instead, each lane's copy would read every cache line of the whole block (eight lanes' values
+    per line), once per lane. The values are the same.
+    """
+    from railwind.physics.batched import W
+
+    return [c for i in range(0, len(chunks), W) for c in _lane_major_block(chunks[i : i + W])]
+
+
+def _lane_major_block(chunks: list[Any]) -> list[Any]:
+    """:func:`lane_major` of the chunks of one block."""
+    import numpy as np
+
+    views = [c.wheel for c in chunks]
+    if len(views) < 2 or not _regular(views):
+        return chunks
+    first = views[0]
+    step = views[1].__array_interface__["data"][0] - first.__array_interface__["data"][0]
+    rows = max(v.shape[0] for v in views)
+    # every lane as one strided (lanes, rows, 5, 8) view of the buffer (checked by _regular)
+    block = np.lib.stride_tricks.as_strided(
+        first, shape=(len(views), rows, *first.shape[1:]), strides=(step, *first.strides), writeable=False
+    )
+    out = np.empty((len(views), first.shape[1], rows, first.shape[2]))
+    n_rows = np.array([v.shape[0] for v in views], dtype=np.int64)
+    _gather(block, n_rows, out)
+    return [replace(c, wheel=out[v, :, : n_rows[v], :].transpose(1, 0, 2)) for v, c in enumerate(chunks)]
+
+
+def _regular(views: list[Any]) -> bool:
+    """The views share a base buffer, shape tail and strides, and start at a constant stride
+    from one another, and none is contiguous already (then there is nothing to gain)."""
+    first = views[0]
+    if first.flags.c_contiguous or first.ndim != 3 or first.base is None:
+        return False
+    addr = [v.__array_interface__["data"][0] for v in views]
+    step = addr[1] - addr[0]
+    base = first.base
+    while getattr(base, "base", None) is not None:
+        base = base.base
+    lo = base.__array_interface__["data"][0]
+    hi = lo + base.nbytes
+    for i, v in enumerate(views):
+        if v.strides != first.strides or v.shape[1:] != first.shape[1:] or addr[i] != addr[0] + i * step:
+            return False
+        if v.dtype != first.dtype or min(v.strides) <= 0:
+            return False
+    # the whole strided block (every lane at the most rows of any) lies inside the buffer
+    shape = (max(v.shape[0] for v in views), *first.shape[1:])
+    span = sum((n - 1) * st for n, st in zip(shape, first.strides, strict=True))
+    return step > 0 and addr[0] >= lo and addr[-1] + span + first.itemsize <= hi
 
 
 def _raiser(exc: BaseException) -> Callable[[], Any]:
