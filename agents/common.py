@@ -27,7 +27,7 @@ ADVERSARY_ENV = "railwind/AdversarialWind-v0"
 ALGOS = ("ppo", "ppo_lagrangian", "sac", "ppo_lag", "sac_lag")
 INDEX_KEYS = ("derailment_quotient", "offload_factor", "overturn_factor")
 #: ``wrapper_kwargs.mode`` of :class:`TargetSpeedWrapper`.
-ADVICE_MODES = ("absolute", "residual", "residual_hold")
+ADVICE_MODES = ("absolute", "residual", "residual_hold", "residual_staged")
 
 # Keys of a hyperparameter entry that configure the harness, not the SB3 constructor.
 HARNESS_KEYS = frozenset(
@@ -159,8 +159,8 @@ class TargetSpeedWrapper(gym.Wrapper):
             raise ValueError(f"mode={mode!r} needs residual_rule (e.g. 'cwc_m0.3')")
         if not 0.0 < float(residual_scale) <= 1.0:
             raise ValueError(f"residual_scale={residual_scale!r} must be in (0, 1]")
-        if mode == "residual_hold" and not self.native:
-            raise ValueError("mode='residual_hold' needs an env with a hold (SpeedAdvisory-v1)")
+        if mode in ("residual_hold", "residual_staged") and not self.native:
+            raise ValueError(f"mode={mode!r} needs an env with a hold (SpeedAdvisory-v1)")
         if not 0.0 <= float(hold_bias) <= 1.0:
             raise ValueError(f"hold_bias={hold_bias!r} must be in [0, 1]")
         self.mode, self.residual_scale, self.hold_bias = mode, float(residual_scale), float(hold_bias)
@@ -170,7 +170,12 @@ class TargetSpeedWrapper(gym.Wrapper):
 
             spec = inner.spec.id if inner.spec else env_id  # a native vector's envs have no spec
             self.rule = build_rule(str(residual_rule), env_id=spec, level=inner.config.get("level"))
-        n_act = 2 if mode == "residual_hold" else 1
+        if mode == "residual_staged" and not hasattr(self.rule, "just_decided"):
+            raise ValueError(
+                f"mode='residual_staged' needs a staged rule (staged_rule), not {residual_rule!r}"
+            )
+        self._released = False
+        n_act = 2 if mode in ("residual_hold", "residual_staged") else 1
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self._obs: np.ndarray | None = None
 
@@ -202,6 +207,8 @@ class TargetSpeedWrapper(gym.Wrapper):
         a = float(flat[0])
         if self.mode == "residual_hold":
             return self._residual_hold_ms(a, float(flat[1]))
+        if self.mode == "residual_staged":
+            return self._residual_staged_ms(a, float(flat[1]))
         if self.mode == "residual":
             v_rule = self.rule.advised_speed_ms(self._obs, self)
             if v_rule is None:
@@ -224,6 +231,32 @@ class TargetSpeedWrapper(gym.Wrapper):
             bias = self.hold_bias if v_rule is None else -self.hold_bias
             if a_hold + bias > 0.0:
                 return None
+        base = self.min_speed_ms if v_rule is None else min(v_rule, self.max_speed_ms)
+        return max(self.min_speed_ms, base * (1.0 + self.residual_scale * a_speed))
+
+    def _residual_staged_ms(self, a_speed: float, a_hold: float) -> float | None:
+        """``residual_staged`` (on :class:`agents.baselines.StagedRule`): the policy's hold
+        preference counts only at the step at which stage 2 decides (the last step a hold is
+        possible on a doubtful passage): hold iff ``a_hold + b > 0``, b = +hold_bias where
+        stage 2 holds and -hold_bias where it runs, so a = 0 is the rule. The approach speed is
+        the rule's (a faster one would lose the hold before the decision); elsewhere V = V_rule
+        (1 + residual_scale a_speed), on the lowest speed where the policy runs and the rule
+        would hold. A hold once begun is kept."""
+        inner, rule = self.env.unwrapped, self.rule
+        v_rule = rule.advised_speed_ms(self._obs, self)
+        if rule._step == 1:
+            self._released = False
+        if inner._holding:
+            return None
+        if rule.just_decided:
+            bias = self.hold_bias if v_rule is None else -self.hold_bias
+            if a_hold + bias > 0.0:
+                return None
+            self._released = v_rule is None
+        elif rule.approaching:
+            return v_rule
+        if v_rule is None and not self._released:
+            return None
         base = self.min_speed_ms if v_rule is None else min(v_rule, self.max_speed_ms)
         return max(self.min_speed_ms, base * (1.0 + self.residual_scale * a_speed))
 

@@ -49,6 +49,8 @@ from typing import Any
 if __package__ in (None, ""):  # run as a script: make `agents` importable from the repo root
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+import numpy as np  # noqa: E402
+
 from agents.common import (  # noqa: E402
     ADVERSARY_ENV,
     INDEX_KEYS,
@@ -253,6 +255,8 @@ def fast_rows(
                 rows.append(
                     _episode_row(spec, s, e["ret"], e["steps"], False, e["worst_start"], e["info"], length)
                 )
+        elif getattr(policy, "stepwise", False):  # a rule that decides during the episode
+            rows += stepwise_rows(args, cfg, cache, spec, policy, seeds)
         else:
             rest.append(spec)
     if latched:  # all rules' replays in one batch, then the oracle's search
@@ -268,6 +272,49 @@ def fast_rows(
     if runner is not None:
         runner.close()
     return rows, rest
+
+
+def stepwise_rows(
+    args: argparse.Namespace, cfg: dict[str, Any], cache: Any, spec: str, policy: Any, seeds: list[int]
+) -> list[dict[str, Any]]:
+    """Rows of a rule that decides during the episode (``staged_rule``): where it posts one
+    constant action from the first observation (``policy.constant_action``), the outcome
+    table's row of that action (the same episode); the other seeds on the lanes."""
+    from agents.outcomes import ROW_KEYS, OutcomeTable
+    from agents.report import group_of, policy_label
+    from agents.rollouts import LaneRunner, run_rule
+
+    table = OutcomeTable(args.env, cfg, cache, lanes=args.lanes, threads=args.threads)
+    const = {}
+    if hasattr(policy, "constant_action"):
+        for s, obs in table.first_obs(seeds).items():
+            a = policy.constant_action(obs, table.env)
+            if a is not None:
+                const[s] = np.asarray(a, dtype=np.float32).reshape(1)
+    table.ensure(const.items())
+    label = policy_label(spec)
+    rows = {
+        s: {
+            "policy": label,
+            "group": group_of(label),
+            "seed": int(s),
+            **{k: table.row(s, a)[k] for k in ROW_KEYS},
+        }
+        for s, a in const.items()
+    }
+    rest = [s for s in seeds if s not in const]
+    if rest:
+        runner = LaneRunner(args.env, cfg, lanes=args.lanes, threads=args.threads)
+        out = run_rule(policy, runner, rest)
+        for s in rest:
+            e = out[s]
+            rows[s] = _episode_row(
+                spec, s, e["ret"], e["steps"], False, e["worst_start"], e["info"], runner.route_length_m
+            )
+        runner.close()
+    print(f"{spec}: {len(const)} episodes from the outcome table, {len(rest)} on the lanes", file=sys.stderr)
+    table.close()
+    return [rows[s] for s in seeds]
 
 
 def build_parser() -> argparse.ArgumentParser:

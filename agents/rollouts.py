@@ -10,10 +10,12 @@ Unlike the vector env, it has no autoreset: a lane whose episode ends is reset w
 job's seed, or stays idle (no physics) when the queue is empty, so every episode is exactly
 ``reset(seed=job.seed)`` followed by the policy's actions, the episode of the per-episode path.
 
-Two kinds of jobs use it:
+Three kinds of jobs use it:
 
 * constant actions (``agents/outcomes.py``): the outcome table of the latched rules;
-* a model (``run_model``): the policy acts on the active lanes' observations of the step.
+* a model (``run_model``): the policy acts on the active lanes' observations of the step;
+* a rule that decides during the episode (``run_rule``, e.g. ``staged_rule``): one copy of
+  the rule per lane, called as the per-episode path calls it.
 
 **Model predictions.** ``predict="row"`` (default) calls the policy on each lane's observation,
 exactly the call of the per-episode path, so the episodes are the same bit for bit.
@@ -239,4 +241,54 @@ def run_model(
         out[job.seed] = summary
 
     runner.run([Job(int(s)) for s in seeds], done, act=act, on_reset=on_reset)
+    return out
+
+
+# ----------------------------------------------------------------------------- stepwise rules
+
+
+def rule_actor(policy: Any, runner: LaneRunner):
+    """``(act, on_reset, copies)`` for :meth:`LaneRunner.run` that drive a stateful rule
+    (``policy(obs, env)`` with ``begin_episode(seed, env)``, e.g.
+    :class:`agents.baselines.StagedRule`): one shallow copy per lane (its per-episode state is
+    set anew by ``begin_episode``), called on the lane's env as the per-episode path calls it."""
+    import copy
+
+    copies = [copy.copy(policy) for _ in runner.made]
+
+    def on_reset(i: int, job: Job, obs: np.ndarray) -> None:
+        if hasattr(copies[i], "begin_episode"):
+            copies[i].begin_episode(job.seed, runner.made[i])
+
+    def act(ids: list[int], obs: np.ndarray, jobs: list[Job]) -> list[np.ndarray]:
+        return [
+            np.asarray(copies[i](o, runner.made[i]), dtype=np.float32) for i, o in zip(ids, obs, strict=True)
+        ]
+
+    return act, on_reset, copies
+
+
+def run_rule(
+    policy: Any,
+    runner: LaneRunner,
+    seeds: Sequence[int],
+    on_episode: Callable[[Job, Any], None] | None = None,
+) -> dict[int, dict[str, Any]]:
+    """One episode per seed of a stateful rule on the runner's lanes; {seed: episode summary}.
+    ``on_episode(job, lane_copy)`` sees the lane's rule at the end of each episode (what it
+    recorded: :attr:`agents.baselines.StagedRule.decision`)."""
+    act, on_reset, copies = rule_actor(policy, runner)
+    lane_of: dict[int, int] = {}
+    out: dict[int, dict[str, Any]] = {}
+
+    def reset(i: int, job: Job, obs: np.ndarray) -> None:
+        lane_of[job.seed] = i
+        on_reset(i, job, obs)
+
+    def done(job: Job, summary: dict[str, Any]) -> None:
+        out[job.seed] = summary
+        if on_episode is not None:
+            on_episode(job, copies[lane_of[job.seed]])
+
+    runner.run([Job(int(s)) for s in seeds], done, act=act, on_reset=reset)
     return out
