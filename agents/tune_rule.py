@@ -34,6 +34,7 @@ import json
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -158,29 +159,47 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def fit(a: argparse.Namespace, cands: Candidates, x0: np.ndarray, t0: float) -> tuple[np.ndarray, Any, int]:
-    """CMA-ES from ``x0``; the best feasible point seen (x0 included, scored exactly)."""
+def cma_search(
+    a: argparse.Namespace,
+    x0: np.ndarray,
+    upper: float,
+    score: Callable[[list], list[tuple]],
+    describe: Callable[[int, tuple, list[tuple]], str],
+    t0: float,
+) -> tuple[np.ndarray, tuple, Any]:
+    """CMA-ES (``a.sigma0``, ``a.popsize``, ``a.maxiter``, ``a.seed``, ``a.max_seconds``) from
+    ``x0`` within [OFF, ``upper``]: the best point seen (x0 included, scored exactly) by the first
+    element of its ``score`` tuple (lower is better), its tuple and the strategy; ``describe``
+    prints a line per generation."""
     import cma
 
-    best_x, best = x0, score(cands, [x0], a.limit)[0]
+    best_x, best = np.asarray(x0, dtype=float), score([x0])[0]
     es = cma.CMAEvolutionStrategy(
         list(x0),
         a.sigma0,
-        {"bounds": [OFF, 2.0], "popsize": a.popsize, "maxiter": a.maxiter, "seed": a.seed, "verbose": -9},
+        {"bounds": [OFF, upper], "popsize": a.popsize, "maxiter": a.maxiter, "seed": a.seed, "verbose": -9},
     )
     while not es.stop() and (a.max_seconds is None or time.perf_counter() - t0 < a.max_seconds):
         xs = es.ask()
-        res = score(cands, xs, a.limit)
+        res = score(xs)
         es.tell(xs, [r[0] for r in res])
         for x, r in zip(xs, res, strict=True):
             if r[0] < best[0]:
                 best_x, best = np.asarray(x, dtype=float), r
-        print(
-            f"iteration {es.countiter}: best {best[2]:.2f} km/h at {100 * best[1]:.2f} % "
-            f"(generation {min(r[0] for r in res):.2f}), {cands.table.replays} replays, "
-            f"{time.perf_counter() - t0:.0f} s",
-            flush=True,
+        print(f"{describe(es.countiter, best, res)}, {time.perf_counter() - t0:.0f} s", flush=True)
+    return best_x, best, es
+
+
+def fit(a: argparse.Namespace, cands: Candidates, x0: np.ndarray, t0: float) -> tuple[np.ndarray, Any, int]:
+    """CMA-ES from ``x0``; the best feasible point seen (x0 included, scored exactly)."""
+
+    def describe(it: int, best: tuple, res: list[tuple]) -> str:
+        return (
+            f"iteration {it}: best {best[2]:.2f} km/h at {100 * best[1]:.2f} % "
+            f"(generation {min(r[0] for r in res):.2f}), {cands.table.replays} replays"
         )
+
+    best_x, _, es = cma_search(a, x0, 2.0, lambda xs: score(cands, xs, a.limit), describe, t0)
     return best_x, es, int(es.countiter)
 
 

@@ -53,10 +53,10 @@ from agents.baselines import (  # noqa: E402
     first_observation,
     tuned_rule_path,
 )
+from agents.tune_rule import OFF, cma_search  # noqa: E402
 
 TRAIN_BASE_SEED = 10_000
 HOLD = "hold"
-OFF = -1.0
 
 
 class StagedOutcomes:
@@ -338,7 +338,6 @@ def check(a: argparse.Namespace, table: Any) -> dict[str, Any]:
 
 def fit_window(a: argparse.Namespace, fit: Fit, base: Any, x0: np.ndarray, allowed: int) -> dict[str, Any]:
     """CMA-ES on one window: the best feasible candidate seen (x0 scored exactly)."""
-    import cma
 
     def score(xs: list[np.ndarray]) -> list[tuple[float, int, float, float]]:
         decs = [fit.decisions(x) for x in xs]
@@ -350,26 +349,13 @@ def fit_window(a: argparse.Namespace, fit: Fit, base: Any, x0: np.ndarray, allow
             out.append((val, viol, speed_sum / len(fit.seeds), released))
         return out
 
-    t0 = time.perf_counter()
-    best_x, best = np.asarray(x0, dtype=float), score([x0])[0]
-    es = cma.CMAEvolutionStrategy(
-        list(x0),
-        a.sigma0,
-        {"bounds": [OFF, 3.0], "popsize": a.popsize, "maxiter": a.maxiter, "seed": a.seed, "verbose": -9},
-    )
-    while not es.stop() and (a.max_seconds is None or time.perf_counter() - t0 < a.max_seconds):
-        xs = es.ask()
-        res = score(xs)
-        es.tell(xs, [r[0] for r in res])
-        for x, r in zip(xs, res, strict=True):
-            if r[0] < best[0]:
-                best_x, best = np.asarray(x, dtype=float), r
-        print(
-            f"window {fit.window} iteration {es.countiter}: best {best[2]:.2f} km/h on the doubtful seeds, "
-            f"{best[1]} violations, {100 * best[3]:.1f} % released; {fit.o.replays} replays, "
-            f"{time.perf_counter() - t0:.0f} s",
-            flush=True,
+    def describe(it: int, best: tuple, res: list[tuple]) -> str:
+        return (
+            f"window {fit.window} iteration {it}: best {best[2]:.2f} km/h on the doubtful seeds, "
+            f"{best[1]} violations, {100 * best[3]:.1f} % released; {fit.o.replays} replays"
         )
+
+    best_x, best, es = cma_search(a, x0, 3.0, score, describe, time.perf_counter())
     return {
         "window": fit.window,
         "x": best_x,
