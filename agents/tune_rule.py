@@ -57,40 +57,52 @@ CWC_SCAN = (0.5, 0.55, 0.6, 0.65, 0.7, 0.8, 0.9, 1.0)
 CWC_SCAN_MORE = ((1.1, 1.2, 1.35, 1.5), (1.75, 2.0, 2.5, 3.0))
 
 
-class Candidates:
-    """The rule's decisions on the training seeds, vectorised: per seed the U of each source,
-    the margin slot and U_crit at each grid speed; the same arithmetic as
-    :meth:`TunedRule.need_ms` (``(1 + m) * max(U, 0)``, then the maximum), so the same bits."""
+class MarginGrid:
+    """The CWC rule's decisions on a list of observations, vectorised: per observation the U of
+    each source, the margin slot and U_crit at each grid speed; the same arithmetic as
+    :meth:`TunedRule.need_ms` (``(1 + m) * max(U, 0)``, then the maximum), so the same bits.
+    The tuned rule's fit runs it on first observations, the staged rule's on averaged readings."""
 
-    def __init__(self, table: Any, seeds: list[int], sources: tuple[str, ...]) -> None:
-        from agents.common import speed_action
+    def __init__(self, observations: list[dict[str, Any]], sources: tuple[str, ...]) -> None:
         from railwind.envs.rules import CWCRule
-        from railwind.envs.speed_advisory_v1 import HOLD_ACTION
 
-        self.table, self.seeds, self.sources = table, list(seeds), tuple(sources)
+        self.sources = tuple(sources)
         rule = CWCRule(None, margin=0.0)
-        env = table.env
-        firsts = [first_observation(o, env) for o in table.first_obs(self.seeds).values()]
-        self.u = np.array([[max(TunedRule.source_wind_ms(f, s), 0.0) for s in sources] for f in firsts])
-        self.slot = np.array([TunedRule.slot(f) for f in firsts])
-        self.u_crit = np.stack([rule.u_crit_at(f["direction_deg"], f["load"]) for f in firsts])
+        self.u = np.array(
+            [[max(TunedRule.source_wind_ms(f, s), 0.0) for s in self.sources] for f in observations]
+        )
+        self.slot = np.array([TunedRule.slot(f) for f in observations])
+        self.u_crit = np.stack([rule.u_crit_at(f["direction_deg"], f["load"]) for f in observations])
         self.speeds = rule.speeds
-        self.actions = [speed_action(env, float(v) / 3.6) for v in self.speeds]
-        self.actions.append(np.array([HOLD_ACTION], dtype=np.float32))  # index len(speeds): hold
 
     def margins(self, x: np.ndarray) -> dict[str, list[float]]:
         x = np.asarray(x, dtype=float).reshape(len(self.sources), TunedRule.N_MARGINS)
         return {s: [float(v) for v in row] for s, row in zip(self.sources, x, strict=True)}
 
     def choice(self, x: np.ndarray) -> np.ndarray:
-        """Per seed the index of the posted grid speed (len(speeds): hold)."""
+        """Per observation the index of the posted grid speed (len(speeds): hold)."""
         m = np.asarray(x, dtype=float).reshape(len(self.sources), TunedRule.N_MARGINS)
-        need = np.zeros(len(self.seeds))
+        need = np.zeros(len(self.slot))
         for j in range(len(self.sources)):
             need = np.maximum(need, (1.0 + m[j, self.slot]) * self.u[:, j])
         ok = self.u_crit >= need[:, None]
         last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
         return np.where(ok.any(axis=1), last, len(self.speeds))
+
+
+class Candidates(MarginGrid):
+    """The tuned rule's decisions on the training seeds (:class:`MarginGrid` on their first
+    observations) and their outcome-table rows."""
+
+    def __init__(self, table: Any, seeds: list[int], sources: tuple[str, ...]) -> None:
+        from agents.common import speed_action
+        from railwind.envs.speed_advisory_v1 import HOLD_ACTION
+
+        self.table, self.seeds = table, list(seeds)
+        env = table.env
+        super().__init__([first_observation(o, env) for o in table.first_obs(self.seeds).values()], sources)
+        self.actions = [speed_action(env, float(v) / 3.6) for v in self.speeds]
+        self.actions.append(np.array([HOLD_ACTION], dtype=np.float32))  # index len(speeds): hold
 
     def pairs(self, choices: np.ndarray) -> list[tuple[int, np.ndarray]]:
         return [(s, self.actions[c]) for s, c in zip(self.seeds, choices, strict=True)]

@@ -53,7 +53,7 @@ from agents.baselines import (  # noqa: E402
     first_observation,
     tuned_rule_path,
 )
-from agents.tune_rule import OFF, cma_search  # noqa: E402
+from agents.tune_rule import OFF, MarginGrid, cma_search  # noqa: E402
 
 TRAIN_BASE_SEED = 10_000
 HOLD = "hold"
@@ -204,44 +204,27 @@ class _RowView:
         return self.o.table.row(key[0], self.o.action[key[1]])
 
 
-class Fit:
-    """Stage 2's verdicts on the doubtful seeds, vectorised (the arithmetic of
-    :meth:`TunedRule.need_ms` and :meth:`TunedRule.decide_kmh`, on
-    :meth:`StagedRule.averaged` inputs)."""
+class Fit(MarginGrid):
+    """Stage 2's verdicts on the doubtful seeds: :class:`MarginGrid` (the arithmetic of
+    :meth:`TunedRule.need_ms` and :meth:`TunedRule.decide_kmh`) on :meth:`StagedRule.averaged`
+    inputs."""
 
     def __init__(self, outcomes: StagedOutcomes, seeds: list[int], window: int, sources: tuple[str, ...]):
-        from railwind.envs.rules import CWCRule
-
-        self.o, self.seeds, self.window, self.sources = outcomes, list(seeds), int(window), sources
-        rule = CWCRule(None, margin=0.0)
+        self.o, self.seeds, self.window = outcomes, list(seeds), int(window)
         avg = [StagedRule.averaged(outcomes.readings[s], self.window) for s in self.seeds]
         for a in avg:
             a["load"] = str(a["load"])
         self.avg = avg
-        self.u = np.array([[max(TunedRule.source_wind_ms(a, s), 0.0) for s in sources] for a in avg])
-        self.slot = np.array([TunedRule.slot(a) for a in avg])
-        self.u_crit = np.stack([rule.u_crit_at(a["direction_deg"], a["load"]) for a in avg])
-        self.speeds = rule.speeds
+        super().__init__(avg, sources)
 
     def rule(self, x: np.ndarray) -> TunedRule:
         m = self.margins(x)
         first = self.sources[0]
         return TunedRule(m[first], first, extra={k: v for k, v in m.items() if k != first})
 
-    def margins(self, x: np.ndarray) -> dict[str, list[float]]:
-        x = np.asarray(x, dtype=float).reshape(len(self.sources), TunedRule.N_MARGINS)
-        return {s: [float(v) for v in row] for s, row in zip(self.sources, x, strict=True)}
-
     def decisions(self, x: np.ndarray) -> list[str]:
-        m = np.asarray(x, dtype=float).reshape(len(self.sources), TunedRule.N_MARGINS)
-        need = np.zeros(len(self.seeds))
-        for j in range(len(self.sources)):
-            need = np.maximum(need, (1.0 + m[j, self.slot]) * self.u[:, j])
-        ok = self.u_crit >= need[:, None]
-        last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
-        return [
-            f"{self.speeds[k]:g}" if any_ok else HOLD for k, any_ok in zip(last, ok.any(axis=1), strict=True)
-        ]
+        n = len(self.speeds)
+        return [f"{self.speeds[k]:g}" if k < n else HOLD for k in self.choice(x)]
 
     def figures(self, dec: list[str]) -> tuple[int, float, float]:
         rows = [self.o.rows[(s, d)] for s, d in zip(self.seeds, dec, strict=True)]
