@@ -5,7 +5,8 @@ current code (8f16066f): 32 random (seed, action) rows replayed and compared key
 
 Run twice: before the first rename (fingerprint 8f16066f, kernel merges) and after the second
 (635ba01e: main's env change that drops the info key "reward", which no row reads), and a third
-time after the merge of main's batched-kernel rewrite (30766d5c): 32 rows, 0 differences each time.
+time after the merge of main's batched-kernel rewrite (30766d5c), and a fourth after the batched
+kernel's dead batch_derivative was removed (cd556fe2): 32 rows, 0 differences each time.
 """
 
 import time
@@ -15,8 +16,8 @@ import pandas as pd
 
 from agents.outcomes import ROW_KEYS, OutcomeTable
 
-# the table was ..._74bc08214683, then ..._edbf133ebacc, ..._cee58fb3cc5d
-OLD = "agents/data/outcomes/speedadvisory_v1_level1_a046bf878ee6.csv.gz"
+# the table was ..._74bc08214683, then ..._edbf133ebacc, ..._cee58fb3cc5d, ..._a046bf878ee6
+OLD = "agents/data/outcomes/speedadvisory_v1_level1_9b1a492a8f80.csv.gz"
 old = pd.read_csv(OLD)
 rng = np.random.default_rng(0)
 sample = old.iloc[rng.choice(len(old), 32, replace=False)]

@@ -518,8 +518,7 @@ def _contact_params(a, v):
 @njit(**JIT_BATCH)
 def batch_contact(a, spec):
     """Add the wheel-rail loads of every wheelset and write the wheel quantities of each lane,
-    as the contact loop of equations.rhs_core (:func:`batch_derivative` runs the same lane
-    bodies fused with the suspension)."""
+    as the contact loop of equations.rhs_core."""
     literally(spec)
     for iw in range(4):
         for v in range(W):
@@ -603,27 +602,13 @@ def _body_loads_lane(a, v):
 
 
 @njit(**JIT_BATCH)
-def batch_derivative(a, spec):
-    """dx = f(t, x) of every lane of the block (equations.rhs_core): rows R_X -> R_DX, with the
-    rail and wind inputs of :func:`batch_inputs`; writes the wheel quantities."""
-    literally(spec)
-    batch_suspension(a, spec)
-    batch_contact(a, spec)
-    for v in range(W):
-        _body_loads_lane(a, v)
-    for i in range(dofs.N_DOF):
-        for v in range(W):
-            a[ix(R_DX + i, v)] = a[ix(R_X + dofs.N_DOF + i, v)]
-            a[ix(R_DX + dofs.N_DOF + i, v)] = a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)]
-
-
-@njit(**JIT_BATCH)
 def batch_stage(a, spec, stage, dt):
     """RK4 stage ``stage`` (1 to 4, a compile-time constant) of a step of ``dt`` [s]: the forces
-    of :func:`batch_derivative`, then in one pass over the rows its derivative k folded into the
-    RK4 sum with the next stage's input R_X = R_XS + h k (stage 1 also keeps k in R_DX for
-    :func:`batch_check`), or, at stage 4, the new state (:func:`_fold`): the stages need no
-    rows of their own and no copies, and the fold costs no pass over the rows of its own."""
+    of equations.rhs_core (suspension, contact, body loads) on the derivative input R_X, then
+    in one pass over the rows its derivative k folded into the RK4 sum with the next stage's
+    input R_X = R_XS + h k (stage 1 also keeps k in R_DX for :func:`batch_check`), or, at stage
+    4, the new state (:func:`_fold`): the stages need no rows of their own and no copies, and
+    the fold costs no pass over the rows of its own."""
     literally(spec)
     literally(stage)
     batch_suspension(a, spec)
