@@ -12,9 +12,17 @@ cached on disk (atomic writes; a killed run resumes from the last save). Every l
 the hindsight oracle then evaluate as table lookups, with the rows of the per-episode path bit
 for bit (``tests/agents/test_outcomes.py``).
 
-The cache is keyed by the env id, the env config and a fingerprint of the code that decides an
-episode (``railwind/physics``, ``criteria``, ``envs`` and the package data): any change there
-starts a new table.
+The cache is named by the env id and the env config. Its ``.json`` keeps the fingerprint of the
+code (``railwind/physics``, ``criteria``, ``envs`` and the package data) whose outcomes the rows
+are known to be. When the code's fingerprint differs (an edit, a merge), the table checks itself
+on behaviour, not on source: it replays a seeded sample of :data:`VALIDATE_ROWS` stored rows and
+their seeds' first observations with the current code, and adopts the new fingerprint if every
+value is bitwise the stored one (an edit that changes no outcome, such as a faster kernel with
+the same bits, keeps the table), else raises :class:`StaleOutcomeTable` (an edit that changes
+outcomes must not mix old and new rows). The sample is a probe, not a proof: a change that
+moves only episodes outside it goes unseen, which is why it replays rows of every kind the
+sample draws (runs, holds, violations) and why a physics change that is meant to change outcomes
+should start a new table (``--outcome-cache`` elsewhere, or delete the files).
 
 **The oracle** (:meth:`OutcomeTable.oracle_actions`) is :func:`railwind.envs.hindsight_oracle`'s
 ``search="fastest"`` on the table: the grid speeds from the fastest down, the first that is
@@ -26,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -43,6 +52,8 @@ from agents.rollouts import Job, LaneRunner  # noqa: E402
 
 DEFAULT_CACHE_DIR = AGENTS_DIR / "data" / "outcomes"
 SAVE_EVERY_S = 60.0
+#: Stored rows replayed when the code's fingerprint differs from the table's.
+VALIDATE_ROWS = 16
 ROW_KEYS = (
     "return",
     "steps",
@@ -80,10 +91,15 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+class StaleOutcomeTable(RuntimeError):
+    """The stored rows are not what the current code gives (see the module doc)."""
+
+
 def table_name(env_id: str, config: dict[str, Any]) -> str:
+    """The table's file stem: the env and its config (the code is checked on load instead)."""
     from agents.baselines import env_slug
 
-    key = json.dumps({"env": env_id, "config": config, "code": code_fingerprint()}, sort_keys=True)
+    key = json.dumps({"env": env_id, "config": config}, sort_keys=True)
     level = config.get("level")
     lv = "" if level is None else f"_level{int(level)}"
     return f"{env_slug(env_id)}{lv}_{hashlib.sha256(key.encode()).hexdigest()[:12]}"
@@ -143,7 +159,9 @@ class OutcomeTable:
             name = table_name(env_id, self.config)
             self.path = Path(cache_dir) / f"{name}.csv.gz"
             self._first_path = Path(cache_dir) / f"{name}.first.csv.gz"
+            self._meta_path = Path(cache_dir) / f"{name}.json"
             self._load()
+            self.code = self._checked_code()
 
     # ------------------------------------------------------------------ disk
     def _load(self) -> None:
@@ -184,11 +202,60 @@ class OutcomeTable:
         f = pd.DataFrame(obs.astype(np.float64), columns=[f"obs_{j}" for j in range(obs.shape[1])])
         f.insert(0, "seed", seeds)
         _atomic_csv(f, self._first_path)
-        meta = {"env": self.env_id, "config": self.config, "code": code_fingerprint()}
-        self.path.with_name(self.path.name.replace(".csv.gz", ".json")).write_text(
-            json.dumps(meta, indent=1, sort_keys=True, default=str) + "\n", "utf-8"
-        )
+        self._write_meta()
         self._dirty = False
+
+    def _write_meta(self) -> None:
+        meta = {"env": self.env_id, "config": self.config, "code": self.code}
+        tmp = self._meta_path.with_name(f".{self._meta_path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(meta, indent=1, sort_keys=True, default=str) + "\n", "utf-8")
+        os.replace(tmp, self._meta_path)
+
+    # ------------------------------------------------------------------ code changes
+    def _checked_code(self) -> str:
+        """The current code's fingerprint, after checking the stored rows against it."""
+        code = code_fingerprint()
+        stored = None
+        if self._meta_path.is_file():
+            stored = json.loads(self._meta_path.read_text("utf-8")).get("code")
+        if stored == code or not self.rows:
+            return code
+        diffs = self.validate(VALIDATE_ROWS, seed=int(code, 16))
+        if diffs:
+            raise StaleOutcomeTable(
+                f"outcome table {str(self.path)!r} (code {stored}) does not match the current code "
+                f"({code}): {len(diffs)} stored value(s) differ on replay, e.g. {diffs[:3]}; the "
+                "physics changes outcomes, so start a new table (delete its files or pass another "
+                "outcome cache directory)"
+            )
+        self.code = code
+        self._write_meta()
+        return code
+
+    def validate(self, n_rows: int, seed: int = 0) -> list[tuple[int, float, str, Any, Any]]:
+        """Replay ``n_rows`` stored rows (drawn with ``seed``) and their seeds' first observations
+        with the current code; the differences as ``(seed, action, key, stored, now)``."""
+        keys = sorted(self.rows)
+        pick = np.random.default_rng(seed).choice(len(keys), min(n_rows, len(keys)), replace=False)
+        sample = [keys[i] for i in sorted(pick)]
+        fresh = OutcomeTable(self.env_id, self.config, None, lanes=self.lanes, threads=self.threads)
+        try:
+            fresh.ensure((s, np.array([a], dtype=np.float32)) for s, a in sample)
+            diffs = [
+                (s, a, k, self.rows[(s, a)][k], fresh.rows[(s, a)][k])
+                for s, a in sample
+                for k in ROW_KEYS
+                if not _same_value(self.rows[(s, a)][k], fresh.rows[(s, a)][k])
+            ]
+            now = fresh.first_obs(sorted({s for s, _ in sample}))
+            diffs += [
+                (s, math.nan, "first_obs", None, None)
+                for s, obs in now.items()
+                if s in self.first and self.first[s].tobytes() != obs.astype(np.float32).tobytes()
+            ]
+        finally:
+            fresh.close()
+        return diffs
 
     # ------------------------------------------------------------------ filling
     def first_obs(self, seeds: Iterable[int]) -> dict[int, np.ndarray]:
@@ -341,6 +408,14 @@ class OutcomeTable:
         if self._runner is not None:
             self._runner.close()
         self.env.close()
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    """Bitwise-equal stored values (NaN equals NaN: the trip time of a train that did not arrive)."""
+    number = (int, float, np.integer, np.floating)
+    if isinstance(a, number) and isinstance(b, number) and not isinstance(a, (bool, np.bool_)):
+        return float(a) == float(b) or (a != a and b != b)
+    return str(a) == str(b)
 
 
 def _safe(row: dict[str, Any]) -> bool:

@@ -135,3 +135,34 @@ def test_lane_runner_refuses_bad_sizes() -> None:
     with pytest.raises(ValueError, match="predict"):
         run_model(_Constant(0.0), LaneRunner(ENV, cfg, lanes=1), [100000], None, predict="fast")
     assert Job(1).action is None
+
+
+def test_table_checks_itself_when_the_code_changes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A table written by other code is kept if replaying its rows gives the same bits, and
+    refused (StaleOutcomeTable) if a stored value differs: the name no longer carries the code."""
+    import json
+
+    import pandas as pd
+
+    from agents import outcomes
+
+    cfg, _ = _config()
+    table = OutcomeTable(ENV, cfg, tmp_path, lanes=4, threads=1)
+    table.ensure([(SEEDS[1], np.array([1.0], dtype=np.float32)), (SEEDS[1], np.array([0.5], dtype=np.float32))])
+    table.first_obs(SEEDS[1:2])
+    table.close()
+    meta_path = table.path.with_name(table.path.name.replace(".csv.gz", ".json"))
+    here = json.loads(meta_path.read_text())["code"]
+    assert here == outcomes.code_fingerprint()
+
+    monkeypatch.setattr(outcomes, "code_fingerprint", lambda: "feedfacefeedface")  # "other code"
+    again = OutcomeTable(ENV, cfg, tmp_path, lanes=4, threads=1)
+    assert again.code == "feedfacefeedface" and json.loads(meta_path.read_text())["code"] == again.code
+    again.close()
+
+    rows = pd.read_csv(table.path)
+    rows.loc[0, "max_offload_factor"] = np.nextafter(rows.loc[0, "max_offload_factor"], 9.0)  # one ulp
+    rows.to_csv(table.path, index=False, compression="gzip")
+    monkeypatch.setattr(outcomes, "code_fingerprint", lambda: "0123456789abcdef")
+    with pytest.raises(outcomes.StaleOutcomeTable, match="max_offload_factor"):
+        OutcomeTable(ENV, cfg, tmp_path, lanes=4, threads=1)
