@@ -55,6 +55,9 @@ OBJECTIVE = "max mean speed (route length / trip time, a hold with its delay) s.
 #: held-out seeds before (docs/v1-study, docs/agents.md); each margin costs replays on the windy seeds.
 CWC_SCAN = (0.5, 0.55, 0.6, 0.65, 0.7, 0.8, 0.9, 1.0)
 CWC_SCAN_MORE = ((1.1, 1.2, 1.35, 1.5), (1.75, 2.0, 2.5, 3.0))
+#: Level 0's steady wind needs little margin (the curve is found on the level-0 env itself; the
+#: anemometer noise is 0.5 m/s), so its scan starts at the plain rule; then on as above.
+CWC_SCAN_BY_LEVEL = {0: (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)}
 
 
 class MarginGrid:
@@ -127,13 +130,16 @@ def score(cands: Candidates, xs: list[np.ndarray], limit: float) -> list[tuple[f
     return out
 
 
-def cwc_scan(cands: Candidates, limit: float) -> tuple[list[dict[str, float]], float]:
-    """The plain CWC rule (mean wind, one margin) over :data:`CWC_SCAN` on the training seeds
-    (and on up by :data:`CWC_SCAN_MORE` while no margin meets ``limit``), and the fastest
-    margin that meets ``limit``."""
+def cwc_scan(
+    cands: Candidates, limit: float, first: tuple[float, ...] = CWC_SCAN
+) -> tuple[list[dict[str, float]], float]:
+    """The plain CWC rule (mean wind, one margin) over ``first`` on the training seeds (and on
+    up by :data:`CWC_SCAN` and :data:`CWC_SCAN_MORE` while no margin meets ``limit``), and the
+    fastest margin that meets ``limit``."""
     n = len(cands.sources)
     scan: list[dict[str, float]] = []
-    for margins in (CWC_SCAN, *CWC_SCAN_MORE):
+    more = tuple(m for m in CWC_SCAN if m > max(first))
+    for margins in (first, *((more,) if more else ()), *CWC_SCAN_MORE):
         xs = []
         for m in margins:
             x = np.full((n, TunedRule.N_MARGINS), OFF)
@@ -233,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"training seeds must stay below {ev.HELD_OUT_MIN_SEED}")
     t0 = time.perf_counter()
     cands = Candidates(table, seeds, sources)
-    scan, m_best = cwc_scan(cands, a.limit)
+    scan, m_best = cwc_scan(cands, a.limit, CWC_SCAN_BY_LEVEL.get(a.level, CWC_SCAN))
     print(f"plain CWC: fastest margin within {a.limit:.3%}: {m_best}", flush=True)
     x0 = np.full((len(sources), TunedRule.N_MARGINS), OFF)
     x0[sources.index("mean")] = m_best
