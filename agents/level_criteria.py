@@ -1,7 +1,6 @@
 """Issue 13's criteria for levels 0 and 2, from an evaluation's ``summary.csv``.
 
-    python agents/level_criteria.py agents/results/v1_levels/level2_headline --level 2 \
-        --policy ppo_lag_level2_0
+    python agents/level_criteria.py agents/results/v1_levels/level2_headline --level 2 --policy L2_RUN
 
 * **Level 2** (turbulent wind, the anemometer only): no CWC rule with a margin (``cwc``,
   ``cwc_m<m>``: the plain rule's family) *dominates* the learned policy, i.e. is faster (higher
