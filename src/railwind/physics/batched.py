@@ -41,12 +41,16 @@ from __future__ import annotations
 
 import math
 import os
+import platform
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
+from llvmlite import ir
 from numba import literally, njit
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from railwind.errors import ParameterError
 
@@ -122,8 +126,7 @@ W = 16
 R_XS = 0
 R_ACC = R_XS + dofs.N_STATE  # the running RK4 sum k1 + 2 k2 + 2 k3 (+ k4)
 R_X = R_ACC + dofs.N_STATE
-R_DX = R_X + dofs.N_STATE
-R_GF = R_DX + dofs.N_STATE
+R_GF = R_X + dofs.N_STATE
 R_P = R_GF + dofs.N_DOF
 R_MINV = R_P + N_PARAMS
 R_CC = R_MINV + dofs.N_DOF
@@ -606,7 +609,7 @@ def batch_stage(a, spec, stage, dt):
     """RK4 stage ``stage`` (1 to 4, a compile-time constant) of a step of ``dt`` [s]: the forces
     of equations.rhs_core (suspension, contact, body loads) on the derivative input R_X, then
     in one pass over the rows its derivative k folded into the RK4 sum with the next stage's
-    input R_X = R_XS + h k (stage 1 also keeps k in R_DX for :func:`batch_check`), or, at stage
+    input R_X = R_XS + h k (stage 1 also runs the divergence guards, :func:`_guard`), or, at stage
     4, the new state (:func:`_fold`): the stages need no rows of their own and no copies, and
     the fold costs no pass over the rows of its own."""
     literally(spec)
@@ -617,11 +620,29 @@ def batch_stage(a, spec, stage, dt):
         _body_loads_lane(a, v)
     h = dt if stage == 3 else 0.5 * dt
     c = dt / 6.0
+    if stage == 1:
+        for v in range(W):
+            a[ix(L_SANE, v)] = 1.0
     for i in range(dofs.N_DOF):
+        lim = _ACC_LIMIT[i]
         for v in range(W):
             # the rate row is read before the fold of row N_DOF + i overwrites it
-            _fold(a, i, v, a[ix(R_X + dofs.N_DOF + i, v)], stage, h, c)
-            _fold(a, dofs.N_DOF + i, v, a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)], stage, h, c)
+            kx = a[ix(R_X + dofs.N_DOF + i, v)]
+            ka = a[ix(R_GF + i, v)] * a[ix(R_MINV + i, v)]
+            if stage == 1:
+                _guard(a, i, v, kx, ka, lim)
+            _fold(a, i, v, kx, stage, h, c)
+            _fold(a, dofs.N_DOF + i, v, ka, stage, h, c)
+
+
+@njit(**JIT_INLINE)
+def _guard(a, i, v, kx, ka, lim):
+    """The divergence guards of integrator.state_is_sane on the rows ``i`` and N_DOF + i of
+    lane ``v`` at the first stage (whose input is the state R_XS, so the rate row is ``kx``, the
+    derivative of row i): displacement within DIVERGED_DISP, rate finite, acceleration within
+    ``lim`` (which a NaN or an infinity is not); clears the lane's row L_SANE where they fail."""
+    ok = (abs(a[ix(R_XS + i, v)]) <= DIVERGED_DISP) & math.isfinite(kx) & (abs(ka) <= lim)
+    a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
 
 
 @njit(**JIT_INLINE)
@@ -632,7 +653,6 @@ def _fold(a, r, v, k, stage, h, c):
     evaluates k1 + 2 k2 + 2 k3 + k4 left to right, so accumulating it stage by stage is the same
     operations in the same order (the same bits)."""
     if stage == 1:
-        a[ix(R_DX + r, v)] = k
         a[ix(R_ACC + r, v)] = k
         a[ix(R_X + r, v)] = a[ix(R_XS + r, v)] + h * k
     elif stage == 4:
@@ -649,17 +669,9 @@ def _fold(a, r, v, k, stage, h, c):
 @njit(**JIT_BATCH)
 def batch_check(a, dt):
     """:func:`railwind.physics.integrator.check_outcome` for every active lane on the state
-    R_XS with derivative R_DX (its first stage): the same rules, lift timers and event
-    updates; writes the lane's status row (active lanes only)."""
-    for v in range(W):
-        a[ix(L_SANE, v)] = 1.0
-    for i in range(dofs.N_STATE):  # the divergence guards, vectorised across lanes
-        lim = _ACC_LIMIT[i - dofs.N_DOF] if i >= dofs.N_DOF else 0.0
-        for v in range(W):
-            xv, kv = a[ix(R_XS + i, v)], a[ix(R_DX + i, v)]
-            within = abs(xv) <= DIVERGED_DISP if i < dofs.N_DOF else abs(kv) <= lim
-            ok = math.isfinite(xv) & math.isfinite(kv) & within
-            a[ix(L_SANE, v)] = a[ix(L_SANE, v)] if ok else 0.0
+    R_XS after its first stage, which has written the divergence guards' verdict into row
+    L_SANE (:func:`_guard`): the same rules, lift timers and event updates; writes the lane's
+    status row (active lanes only)."""
     for v in range(W):  # the outcome rules, branch-free (vectorised); stopped lanes keep theirs
         _check_lane(a, v, dt, a[ix(L_ACTIVE, v)] != 0.0)
 
@@ -718,18 +730,66 @@ def _copy_rows(a, dst, src, n_rows):
         a[dst * W + j] = a[src * W + j]
 
 
+@intrinsic
+def _stream4(typingctx, dst, d0, src, s0):
+    """Copy the four doubles ``src.flat[s0 : s0 + 4]`` to ``dst.flat[d0 : d0 + 4]`` with one
+    non-temporal (streaming) store: the record is written once and read after the call, so it
+    bypasses the caches instead of evicting the arena from them and reading each line of the
+    record in before writing it. ``dst`` must be C-contiguous and ``d0`` a multiple of 4 from a
+    32-byte aligned start (:func:`aligned_empty`; a record row is a multiple of 64 bytes)."""
+
+    def codegen(context, builder, sig, args):
+        vec = ir.VectorType(ir.DoubleType(), 4)
+        d = context.make_array(sig.args[0])(context, builder, args[0])
+        s = context.make_array(sig.args[2])(context, builder, args[2])
+        v = builder.load(builder.bitcast(builder.gep(s.data, [args[3]]), vec.as_pointer()), align=8)
+        st = builder.store(v, builder.bitcast(builder.gep(d.data, [args[1]]), vec.as_pointer()), align=32)
+        st.set_metadata("nontemporal", builder.module.add_metadata([ir.IntType(32)(1)]))
+        return context.get_dummy_value()
+
+    return types.void(dst, d0, src, s0), codegen
+
+
+@intrinsic
+def _store_fence(typingctx):
+    """``sfence`` on x86 (elsewhere a sequentially consistent fence): the streaming stores of
+    :func:`_stream4` are weakly ordered, and a locked instruction (LLVM's x86 form of a
+    ``seq_cst`` fence) is not documented to order them; the fence makes them visible to other
+    threads before the kernel returns."""
+
+    def codegen(context, builder, sig, args):
+        if _X86:
+            fn = cgutils.get_or_insert_function(builder.module, _VOID_FN, "llvm.x86.sse.sfence")
+            builder.call(fn, [])
+        else:
+            builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return types.void(), codegen
+
+
+_X86 = platform.machine().lower() in ("x86_64", "amd64", "i686", "x86")
+_VOID_FN = ir.FunctionType(ir.VoidType(), [])
+
+
+@njit(**JIT_INLINE)
+def _stream_rows(out, blk, row, a, r0, n):
+    """Rows ``r0 .. r0 + n`` of the arena (all lanes: one contiguous run) into row ``row`` of
+    block ``blk`` of the record ``out`` (n_blocks, rows, n W), by streaming stores."""
+    d0 = (blk * out.shape[1] + row) * out.shape[2]
+    for j in range(0, n * W, 4):
+        _stream4(out, d0 + j, a, r0 * W + j)
+
+
 @njit(**JIT_BATCH)
 def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
     """Row ``row`` of the outputs of block ``blk``: the arena's state, wheel and load rows as
-    they are (struct-of-arrays, lane fastest), so the record is three contiguous copies (a
-    stopped lane's rows past its end are never read)."""
+    they are (struct-of-arrays, lane fastest), so the record is three contiguous copies, by
+    streaming stores (a stopped lane's rows past its end are never read)."""
     if record_state:
-        for j in range(dofs.N_STATE * W):
-            out_x[blk, row, j] = a[R_XS * W + j]
-    for j in range(N_WHEEL_ROWS * 8 * W):
-        out_wheel[blk, row, j] = a[R_WHEEL * W + j]
-    for j in range(N_AERO * W):
-        out_aero[blk, row, j] = a[R_AER * W + j]
+        _stream_rows(out_x, blk, row, a, R_XS, dofs.N_STATE)
+    _stream_rows(out_wheel, blk, row, a, R_WHEEL, 8 * N_WHEEL_ROWS)
+    _stream_rows(out_aero, blk, row, a, R_AER, N_AERO)
 
 
 @njit(**JIT_INLINE)
@@ -816,6 +876,7 @@ def rk4_batch(
             _copy_rows(a, L_TPREV, L_T, 1)
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)
             batch_stage(a, spec, 4, dt)
+    _store_fence()
 
 
 @njit(**dict(JIT, nogil=True))
@@ -1132,12 +1193,23 @@ def _kernel(arena: np.ndarray, args: tuple, code: int):
     numba's cache or compiled once per process), called directly: a call through the
     dispatcher would first try, and fail, to type the kernel with a non-literal code, some
     milliseconds per call."""
-    key = (code, *(numba.typeof(x) for x in args))
+    key = (code, *(_type_key(x) for x in (arena, *args)))
     fn = _KERNELS.get(key)
     if fn is None:
-        sig = (numba.typeof(arena), numba.int64, numba.int64, *key[1:], numba.types.literal(code))
+        arg_types = (numba.typeof(x) for x in args)
+        sig = (numba.typeof(arena), numba.int64, numba.int64, *arg_types, numba.types.literal(code))
         fn = _KERNELS[key] = rk4_batch.compile(sig)
     return fn
+
+
+def _type_key(x: object) -> tuple:
+    """What decides numba's type of a kernel argument (an array's dtype, dimensions, layout,
+    writeability and alignment; else the Python type): ``numba.typeof`` of the 14 arguments
+    cost about 0.6 ms per call, a third of a 64-vehicle call's Python overhead."""
+    if isinstance(x, np.ndarray):
+        f = x.flags
+        return (x.dtype.str, x.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
+    return (type(x),)
 
 
 _KERNELS: dict[tuple, object] = {}
