@@ -185,3 +185,34 @@ def test_sb3_adapter_ppo_smoke():
     model.learn(total_timesteps=256)
     assert model.num_timesteps >= 256
     venv.close()
+
+
+def test_batched_infos_equal_gymnasium_add_info():
+    """The one-pass info batching (vector._batched_info) against gymnasium's own
+    VectorEnv._add_info env by env: the same keys in the same order, dtypes and values; and it
+    declines (None) where _add_info has other rules."""
+    from gymnasium.vector import VectorEnv
+
+    from railwind.envs.vector import _batched_info
+
+    rows = [
+        {"cost": 0.5 * i, "steps": i, "ok": i % 2 == 0, "outcome": f"o{i}", "f32": np.float32(i / 3), "m": 1}
+        for i in range(3)
+    ]
+    rows[1]["m"] = 2.0  # an int key meeting a float: gymnasium would truncate it, so decline
+    assert _batched_info(rows) is None
+    rows[1]["m"] = 2
+
+    class _V(VectorEnv):
+        num_envs = 3
+
+    ref: dict = {}
+    for i, r in enumerate(rows):
+        ref = _V()._add_info(ref, r, i)
+    out = _batched_info(rows)
+    assert list(out) == list(ref)
+    for k, v in ref.items():
+        assert out[k].dtype == v.dtype and list(out[k]) == list(v), k
+    assert _batched_info([{"a": np.zeros(2)}, {"a": np.ones(2)}]) is None
+    assert _batched_info([{"a": {"b": 1}}, {"a": {"b": 2}}]) is None
+    assert _batched_info([{"a": "x"}, {"a": 1.0}]) is None

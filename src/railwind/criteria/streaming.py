@@ -157,7 +157,7 @@ def chunk_indices(
     out[I_N] = n
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)  # a vector env runs one call per block per thread
 def chunk_indices_lanes(
     wheel, first, lanes, n_rows, rp, rq, P_s, sign, min_frac, rings, rings_valid, states, need, outs
 ):  # pragma: no cover

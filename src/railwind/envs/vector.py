@@ -39,9 +39,44 @@ from gymnasium.vector.utils import batch_space
 from railwind.criteria.streaming import update_streams
 from railwind.envs.speed_advisory_v1 import SpeedAdvisoryV1Env
 from railwind.errors import ParameterError
-from railwind.physics.batched import BatchSimulator, W
+from railwind.physics.batched import BatchSimulator, W, thread_pool
 
 __all__ = ["SpeedAdvisoryV1VectorEnv"]
+
+_SCALARS = (int, float, bool)  # the value types VectorEnv._add_info batches as np.zeros(n, type)
+
+
+def _is_scalar(v: Any) -> bool:
+    return type(v) in _SCALARS or isinstance(v, np.number)
+
+
+def _batched_info(rows: list[dict]) -> dict[str, Any] | None:
+    """``VectorEnv._add_info`` of one info per env, all with the same keys, built key by key:
+    a scalar key (int, float, bool or numpy number in every env) becomes an array of the first
+    env's value type, a key of other values (str, ...) an object array, each with an all-True
+    mask, keys in the first env's order. None if a key needs ``_add_info``'s other rules (a
+    dict, an array, ``final_obs``, a scalar in one env but not in another)."""
+    n, out = len(rows), {}
+    for key, v0 in rows[0].items():
+        values = [r[key] for r in rows]
+        if key == "final_obs" or isinstance(v0, (dict, np.ndarray)):
+            return None
+        if _is_scalar(v0):
+            # a float array takes any scalar as _add_info's item assignment does; an int or bool
+            # array only its own type (not a NaN, for example)
+            if not all(_is_scalar(v) and (type(v0) is float or type(v) is type(v0)) for v in values):
+                return None
+            out[key] = np.array(values, dtype=type(v0))
+        else:
+            if any(isinstance(v, (dict, np.ndarray)) or _is_scalar(v) for v in values):
+                return None
+            arr = np.full(n, fill_value=None, dtype=object)
+            for i, v in enumerate(values):
+                arr[i] = v
+            out[key] = arr
+        out[f"_{key}"] = np.ones(n, dtype=np.bool_)
+    return out
+
 
 _MODES = {
     "next_step": AutoresetMode.NEXT_STEP,
@@ -177,10 +212,10 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
             else:
                 plans[i] = env._before_physics(actions[i])
         chunks = self._advance(plans)
-        infos: dict[str, Any] = {}
+        env_infos: list[list[dict]] = []  # per env, the infos in the order _add_info takes them
         for i, env in enumerate(self.envs):
             if plans[i] is None:
-                infos = self._add_info(infos, reset_infos[i], i)
+                env_infos.append([reset_infos[i]])
                 continue
             obs, rew, term, trunc, info = env._after_physics(plans[i], chunks.get(i), streamed=True)
             self._obs[i], self._rewards[i], self._terminations[i], self._truncations[i] = (
@@ -189,18 +224,34 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
                 term,
                 trunc,
             )
+            env_infos.append([])
             if self.autoreset_mode == AutoresetMode.SAME_STEP and (term or trunc):
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                env_infos[i].append({"final_obs": obs, "final_info": info})
                 self._obs[i], info = env.reset()
-            infos = self._add_info(infos, info, i)
+            env_infos[i].append(info)
         self._autoreset = self._terminations | self._truncations
         return (
             self._obs.copy(),
             self._rewards.copy(),
             self._terminations.copy(),
             self._truncations.copy(),
-            infos,
+            self._gather_infos(env_infos),
         )
+
+    def _gather_infos(self, env_infos: list[list[dict]]) -> dict[str, Any]:
+        """``VectorEnv._add_info`` of each env's infos in env order. When every env reports one
+        info with the same keys (the usual step), each key's array and mask are built at once
+        (:func:`_batched_info`, the same dict); otherwise env by env."""
+        first = env_infos[0][0] if len(env_infos[0]) == 1 else None
+        if first is not None and all(len(e) == 1 and e[0].keys() == first.keys() for e in env_infos):
+            out = _batched_info([e[0] for e in env_infos])
+            if out is not None:
+                return out
+        infos: dict[str, Any] = {}
+        for i, infos_i in enumerate(env_infos):
+            for info in infos_i:
+                infos = self._add_info(infos, info, i)
+        return infos
 
     def _advance(self, plans: list[Any]) -> dict[int, Any]:
         """One :class:`BatchSimulator` call for the envs whose plan integrates; {env: chunk}."""
@@ -230,20 +281,30 @@ class SpeedAdvisoryV1VectorEnv(VectorEnv):
     def _stream(self, lanes: list[int], chunks: list[Any]) -> None:
         """Feed each integrated env's samples (all but the first, which the last step fed) to
         its index stream, block by block, reading the kernel's block-major record in memory
-        order (``update_streams``; the same bits as each env's ``IndexStream.update``)."""
+        order (``update_streams``; the same bits as each env's ``IndexStream.update``). The
+        blocks run on the kernel's threads (the stream kernel releases the GIL)."""
         rec = self._batch.record_wheel
         by_block: dict[int, list[int]] = {}
         for j, chunk in enumerate(chunks):
             if chunk.wheel.shape[0] > 1:  # as SpeedAdvisoryV1Env._after_physics
                 by_block.setdefault(j // W, []).append(j)
-        for blk, js in by_block.items():
-            update_streams(
+        calls = [
+            (
                 [self.envs[lanes[j]]._stream for j in js],
                 rec[blk],
                 np.array([j % W for j in js]),
                 np.array([chunks[j].wheel.shape[0] for j in js]),
-                first=1,
             )
+            for blk, js in by_block.items()
+        ]
+        threads = self._batch.threads
+        if threads > 1 and len(calls) > 1:
+            jobs = [thread_pool(threads).submit(update_streams, *c, first=1) for c in calls]
+            for job in jobs:
+                job.result()
+        else:
+            for c in calls:
+                update_streams(*c, first=1)
 
     def render(self) -> tuple[Any, ...] | None:
         """Each env's render (``render_mode`` of the constructor), as a tuple."""

@@ -911,8 +911,9 @@ def aligned_empty(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
 _POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
-def _pool(threads: int) -> ThreadPoolExecutor:
-    """A thread pool of this process (a forked child gets its own: threads do not survive fork)."""
+def thread_pool(threads: int) -> ThreadPoolExecutor:
+    """The kernel's thread pool of ``threads`` workers in this process (a forked child gets its
+    own: threads do not survive fork); a vector env runs its per-block index streams on it."""
     key = (os.getpid(), threads)
     if key not in _POOLS:
         _POOLS[key] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="railwind-batch")
@@ -1142,7 +1143,7 @@ class BatchSimulator:
             _run_blocks(self._arena, 0, self.n_blocks, kernels, args)
         else:
             jobs = [
-                _pool(self.threads).submit(_run_blocks, self._arena, int(b0), int(b1), kernels, args)
+                thread_pool(self.threads).submit(_run_blocks, self._arena, int(b0), int(b1), kernels, args)
                 for b0, b1 in zip(cuts[:-1], cuts[1:], strict=True)
                 if b1 > b0
             ]
