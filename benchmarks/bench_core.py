@@ -17,7 +17,10 @@ Figures (medians of repeats, one core):
    CPU times of the calling thread, and the ratios are medians of the per-round ratios. Also
    the best batch size, the all-cores figure, the vector-instruction counts of the batched hot
    loops and, with ``--avx512``, the batched kernel with 512-bit vectors in a child process.
-   ``--compare-src OLD/src`` adds the scalar kernel of another checkout (a child process).
+   ``--compare-src OLD/src`` adds the scalar and the batched kernel of another checkout (child
+   processes); ``--batched-child`` this tree's batched kernel in a child process as well (the
+   in-process figure has varied by up to 1.5x with the process's allocation history, a child's
+   of the same code much less).
 
 Run: ``python benchmarks/bench_core.py`` (about 3 minutes); ``--json`` prints a JSON summary
 last; ``--kernels-only`` runs only part 4.
@@ -464,7 +467,7 @@ def features_512() -> str:
 
 
 def kernels_side_by_side(
-    rounds: int, chunk_ms: float, sizes=(32, 64, 128), other_src=None, avx512=False
+    rounds: int, chunk_ms: float, sizes=(32, 64, 128), other_src=None, avx512=False, batched_child=False
 ) -> dict:
     """The scalar kernel, the C++ port (in-process) and the batched kernel at its best batch size,
     interleaved in short chunks over many rounds; per-round ratios and medians. The best batch
@@ -496,12 +499,15 @@ def kernels_side_by_side(
         runs["cpp"] = cpp
     if other_src:
         runs["other"] = OtherRun(other_src)
-    if avx512:
-        import railwind
+        runs["other_batched"] = OtherRun(other_src, best)
+    import railwind
 
-        src = os.path.dirname(os.path.dirname(os.path.abspath(railwind.__file__)))
+    src = os.path.dirname(os.path.dirname(os.path.abspath(railwind.__file__)))
+    if avx512:
         runs["batched512"] = OtherRun(src, best, env={"NUMBA_CPU_FEATURES": features_512()})
-    per = {k: (best if k.startswith("batched") else 1) for k in runs}
+    if batched_child:
+        runs["batched_child"] = OtherRun(src, best)
+    per = {k: (best if "batched" in k else 1) for k in runs}
     rows = interleaved(runs, per, rounds, chunk_s)
     for run in runs.values():
         if isinstance(run, OtherRun):
@@ -566,6 +572,16 @@ def report_kernels(k: dict) -> dict:
         f"  batched, {best:3d} vehicles   : {med['batched']:6.3f} µs per vehicle-step, "
         f"{r[0]:.3f}x [{r[1]:.3f}, {r[2]:.3f}] the scalar kernel (wall time: {rw:.3f}x)"
     )
+    for key, what in (
+        ("other_batched", "batched kernel of the other tree (a child process)"),
+        ("batched_child", "batched kernel of this tree in a child process"),
+    ):
+        if key in rows:
+            r = _median_ratio(s, rows[key][:, 0])
+            m = float(np.median(rows[key][:, 0]))
+            ratio = f"{r[0]:.3f}x [{r[1]:.3f}, {r[2]:.3f}]"
+            print(f"  {what}: {m:6.3f} µs per vehicle-step, {ratio} the scalar kernel")
+            out.update({f"{key}_us_per_vehicle_step": m, f"{key}_speedup_vs_scalar": r[0]})
     if "batched512" in rows:
         r = _median_ratio(s, rows["batched512"][:, 0])
         m512 = float(np.median(rows["batched512"][:, 0]))
@@ -615,7 +631,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--chunk-ms", type=float, default=60.0, help="length of one timed chunk [ms]")
     ap.add_argument(
         "--compare-src",
-        help="the src/ directory of another checkout: its scalar kernel joins the rounds (a child process)",
+        help="the src/ directory of another checkout: its scalar and batched kernels join the rounds "
+        "(child processes)",
+    )
+    ap.add_argument(
+        "--batched-child",
+        action="store_true",
+        help="add this tree's batched kernel (256-bit) in a child process",
     )
     ap.add_argument(
         "--avx512", action="store_true", help="add the batched kernel with 512-bit vectors (a child process)"
@@ -623,7 +645,13 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
     kernels = report_kernels(
-        kernels_side_by_side(args.rounds, args.chunk_ms, other_src=args.compare_src, avx512=args.avx512)
+        kernels_side_by_side(
+            args.rounds,
+            args.chunk_ms,
+            other_src=args.compare_src,
+            avx512=args.avx512,
+            batched_child=args.batched_child,
+        )
     )
     if args.kernels_only:
         print(f"load average at start: {load0:.2f} on {os.cpu_count()} cores")

@@ -152,8 +152,10 @@ R_LANE = R_EV + N_EVENTS
     L_STATUS,
     L_AERO_K,
     L_TPREV,
-) = range(R_LANE, R_LANE + 15)
-N_ROWS = R_LANE + 15
+    L_STEPS,
+    L_NREC,
+) = range(R_LANE, R_LANE + 17)
+N_ROWS = R_LANE + 17
 # Rows of the per-lane call constants (railwind.physics.equations.call_constants).
 N_CC = 12
 CC_V, CC_KAPPA, CC_THETA, CC_ANC, CC_GN = 0, 1, 3, 4, 5
@@ -847,6 +849,8 @@ def rk4_batch(
         a = arena[blk]
         lo = blk * W
         _copy_rows(a, R_X, R_XS, dofs.N_STATE)  # from here on stage 4 keeps R_X = R_XS
+        for v in range(W):
+            a[ix(L_STEPS, v)], a[ix(L_NREC, v)] = 0.0, 0.0
         for step in range(n_steps + 1):
             _set_times(a, step, dt, 0.0)
             if step == 0 or not _times_repeat(a):  # else the last stage's inputs are these
@@ -857,10 +861,10 @@ def rk4_batch(
                 _record(a, blk, step // record_every, record_state, out_x, out_wheel, out_aero)
             n_active = 0
             for v in range(W):
-                if a[ix(L_ACTIVE, v)] != 0.0:
+                if a[ix(L_ACTIVE, v)] != 0.0:  # counts in the arena: no stores elsewhere per step
                     if step % record_every == 0:
-                        rows[lo + v] = step // record_every + 1
-                    steps[lo + v] = step
+                        a[ix(L_NREC, v)] = float(step // record_every + 1)
+                    a[ix(L_STEPS, v)] = float(step)
                     if a[ix(L_STATUS, v)] != STATUS_OK:
                         a[ix(R_EV + EV_STATUS_T, v)] = a[ix(L_T, v)]
                         a[ix(L_ACTIVE, v)] = 0.0
@@ -876,6 +880,8 @@ def rk4_batch(
             _copy_rows(a, L_TPREV, L_T, 1)
             batch_inputs(a, lo, irr, wind_along, wind_vert, aero_tab, spec)
             batch_stage(a, spec, 4, dt)
+        for v in range(W):
+            steps[lo + v], rows[lo + v] = int(a[ix(L_STEPS, v)]), int(a[ix(L_NREC, v)])
     _store_fence()
 
 
