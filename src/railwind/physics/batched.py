@@ -24,7 +24,9 @@ a kernel compiled for those switches (:func:`switch_code`, a compile-time consta
 the branches of the other switch values are gone; a mixed block runs the generic kernel, which
 evaluates every branch as selects. Both compute the taken path's operations, so both give the
 scalar kernel's bits. **Record.** The recorded rows are the arena's own rows, copied block by
-block (lane fastest); a lane's chunk is a strided view (:attr:`BatchSimulator.record_wheel`).
+block (lane fastest) by streaming (non-temporal) stores; a lane's chunk is a strided view
+(:attr:`BatchSimulator.record_wheel`). The divergence guards run in the first stage's pass over
+the rows (:func:`_guard`).
 
 **Status per lane.** A lane stops at its first non-``OK`` state exactly as the scalar kernel
 does (status, step, rows and the ``events`` record of :mod:`railwind.physics.integrator`); the
@@ -121,8 +123,8 @@ JIT_BATCH = dict(JIT_NO_RC, nogil=True)
 # measured in between, 0.918 us, and compiled 4x slower). A batch is padded to whole blocks
 # (padding lanes are computed too), so batches of a multiple of 16 use the kernel fully.
 W = 16
-# Rows of the arena: integrator state, RK4 stages, the derivative's input and output, the
-# generalised forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
+# Rows of the arena: integrator state, the RK4 sum, the derivative's input, the generalised
+# forces, per-lane parameters, inverse masses, call constants, inputs and outputs.
 R_XS = 0
 R_ACC = R_XS + dofs.N_STATE  # the running RK4 sum k1 + 2 k2 + 2 k3 (+ k4)
 R_X = R_ACC + dofs.N_STATE
