@@ -148,7 +148,9 @@ def test_table_checks_itself_when_the_code_changes(tmp_path: Path, monkeypatch: 
 
     cfg, _ = _config()
     table = OutcomeTable(ENV, cfg, tmp_path, lanes=4, threads=1)
-    table.ensure([(SEEDS[1], np.array([1.0], dtype=np.float32)), (SEEDS[1], np.array([0.5], dtype=np.float32))])
+    table.ensure(
+        [(SEEDS[1], np.array([1.0], dtype=np.float32)), (SEEDS[1], np.array([0.5], dtype=np.float32))]
+    )
     table.first_obs(SEEDS[1:2])
     table.close()
     meta_path = table.path.with_name(table.path.name.replace(".csv.gz", ".json"))
