@@ -211,6 +211,7 @@ def batch_aero(a, lane0, wind_along, wind_vert, tab, spec):
     loop with the scalar libm ``atan2``; the same operations as the scalar kernel.
 
     Scratch: the rows A_FD, A_FL, A_MOV hold v_x, v_y, q until the loads overwrite them."""
+    _prefer_wide_vectors()
     literally(spec)
     for v in range(W):
         u_t = (a[ix(L_T, v)] - a[ix(L_WIND_T0, v)]) / a[ix(L_WIND_DT, v)]
@@ -326,6 +327,7 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab, spec):
     The rails are looked up lane by lane (scalar loads from a node-major copy): vectorised
     across lanes the lookups are 20 gathers per wheelset, and that version measured about 3x
     slower here (150 against 45 ns per lane and evaluation, same load) than this one."""
+    _prefer_wide_vectors()
     literally(spec)
     for v in range(W):
         nn = int(a[ix(L_IRR_N, v)])
@@ -383,6 +385,7 @@ def _wheelset(a, b, v):
 def batch_suspension(a, spec):
     """Zero the generalised forces and add the primary and secondary units and the bump stops,
     in the order of :func:`railwind.physics.equations.rhs_core` (the same sums, the same bits)."""
+    _prefer_wide_vectors()
     literally(spec)
     for r in range(dofs.N_DOF):
         for v in range(W):
@@ -526,6 +529,7 @@ def _contact_params(a, v):
 def batch_contact(a, spec):
     """Add the wheel-rail loads of every wheelset and write the wheel quantities of each lane,
     as the contact loop of equations.rhs_core."""
+    _prefer_wide_vectors()
     literally(spec)
     for iw in range(4):
         for v in range(W):
@@ -616,6 +620,7 @@ def batch_stage(a, spec, stage, dt):
     input R_X = R_XS + h k (stage 1 also runs the divergence guards, :func:`_guard`), or, at stage
     4, the new state (:func:`_fold`): the stages need no rows of their own and no copies, and
     the fold costs no pass over the rows of its own."""
+    _prefer_wide_vectors()
     literally(spec)
     literally(stage)
     batch_suspension(a, spec)
@@ -676,6 +681,7 @@ def batch_check(a, dt):
     R_XS after its first stage, which has written the divergence guards' verdict into row
     L_SANE (:func:`_guard`): the same rules, lift timers and event updates; writes the lane's
     status row (active lanes only)."""
+    _prefer_wide_vectors()
     for v in range(W):  # the outcome rules, branch-free (vectorised); stopped lanes keep theirs
         _check_lane(a, v, dt, a[ix(L_ACTIVE, v)] != 0.0)
 
@@ -772,6 +778,35 @@ def _store_fence(typingctx):
     return types.void(), codegen
 
 
+class _WideVectorAttributes(ir.values.FunctionAttributes):
+    """A function's attributes plus LLVM's ``"prefer-vector-width"="512"`` (llvmlite writes only
+    the attributes it knows, so the string attribute is appended when the IR is printed)."""
+
+    def __bool__(self) -> bool:
+        return True
+
+    def _to_list(self, ret_type):
+        return [*super()._to_list(ret_type), '"prefer-vector-width"="512"']
+
+
+@intrinsic
+def _prefer_wide_vectors(typingctx):
+    """Let LLVM vectorise the calling function's loops with 512-bit vectors where the CPU has
+    them (AVX-512: 8 lanes per instruction). LLVM's tuning for these CPUs prefers 256-bit
+    vectors process-wide (``prefer-256-bit``); the function attribute overrides that for the
+    block kernels alone. Where the CPU has no 512-bit registers it changes nothing. Each lane
+    still does the same IEEE operations in the same order (no reduction crosses lanes), so the
+    bits are the same at any vector width (``tests/physics/test_batched.py``)."""
+
+    def codegen(context, builder, sig, args):
+        attrs = builder.function.attributes
+        if type(attrs) is not _WideVectorAttributes:
+            attrs.__class__ = _WideVectorAttributes
+        return context.get_dummy_value()
+
+    return types.void(), codegen
+
+
 _X86 = platform.machine().lower() in ("x86_64", "amd64", "i686", "x86")
 _VOID_FN = ir.FunctionType(ir.VoidType(), [])
 
@@ -790,6 +825,7 @@ def _record(a, blk, row, record_state, out_x, out_wheel, out_aero):
     """Row ``row`` of the outputs of block ``blk``: the arena's state, wheel and load rows as
     they are (struct-of-arrays, lane fastest), so the record is three contiguous copies, by
     streaming stores (a stopped lane's rows past its end are never read)."""
+    _prefer_wide_vectors()
     if record_state:
         _stream_rows(out_x, blk, row, a, R_XS, dofs.N_STATE)
     _stream_rows(out_wheel, blk, row, a, R_WHEEL, 8 * N_WHEEL_ROWS)
@@ -845,6 +881,7 @@ def rk4_batch(
     in the arena's layout (:func:`_record`). Writes each lane's status (arena
     row L_STATUS), ``steps`` done and ``rows`` written.
     """
+    _prefer_wide_vectors()
     literally(spec)
     h2 = 0.5 * dt
     for blk in range(blk0, blk1):
