@@ -93,7 +93,7 @@ def build_rule(name: str, env_id: str | None = None, level: int | None = None):
         path = Path(name[7:]) if name.startswith("staged:") else tuned_rule_path(env_id, level, "staged_rule")
         if not path.is_file():
             raise FileNotFoundError(
-                f"staged_rule: no fitted parameters at {str(path)!r}; run "
+                f"{name}: no fitted parameters at {str(path)!r}; run "
                 f"agents/tune_staged.py --env {env_id} --level {level}"
             )
         return StagedRule.load(path, env_id, level)

@@ -157,8 +157,12 @@ class TargetSpeedWrapper(gym.Wrapper):
             raise ValueError(f"mode={mode!r} is not one of {', '.join(map(repr, ADVICE_MODES))}")
         if mode != "absolute" and not residual_rule:
             raise ValueError(f"mode={mode!r} needs residual_rule (e.g. 'cwc_m0.3')")
-        if not 0.0 < float(residual_scale) <= 1.0:
-            raise ValueError(f"residual_scale={residual_scale!r} must be in (0, 1]")
+        # 0 switches the speed residual off: with a hold output the decision is the only lever
+        lo_ok = mode in ("residual_hold", "residual_staged")
+        if not (0.0 <= float(residual_scale) <= 1.0 and (lo_ok or float(residual_scale) > 0.0)):
+            raise ValueError(
+                f"residual_scale={residual_scale!r} must be in (0, 1] (in [0, 1] for the hold modes)"
+            )
         if mode in ("residual_hold", "residual_staged") and not self.native:
             raise ValueError(f"mode={mode!r} needs an env with a hold (SpeedAdvisory-v1)")
         if not 0.0 <= float(hold_bias) <= 1.0:
@@ -241,7 +245,8 @@ class TargetSpeedWrapper(gym.Wrapper):
         stage 2 holds and -hold_bias where it runs, so a = 0 is the rule. The approach speed is
         the rule's (a faster one would lose the hold before the decision); elsewhere V = V_rule
         (1 + residual_scale a_speed), on the lowest speed where the policy runs and the rule
-        would hold. A hold once begun is kept."""
+        would hold (``residual_scale`` 0: the rule's speed, so the decision is the only lever and
+        exploration costs violations only where it releases a hold). A hold once begun is kept."""
         inner, rule = self.env.unwrapped, self.rule
         v_rule = rule.advised_speed_ms(self._obs, self)
         if rule._step == 1:

@@ -63,11 +63,12 @@ class StagedOutcomes:
     """Per doubtful seed the approach's readings and, per decision (a grid speed or the hold),
     the episode's row, replayed lazily in batches and cached on disk."""
 
-    def __init__(self, table: Any, approach_kmh: float, cache: bool = True) -> None:
-        from agents.baselines import TunedRule as _TR  # noqa: F401  (the stage-2 class)
-
+    def __init__(self, table: Any, approach_kmh: float, cache: bool = True, doubt_kmh: float = 0.0) -> None:
         self.table = table  # agents.outcomes.OutcomeTable: the env config, first observations
         self.approach_kmh = float(approach_kmh)
+        # the approach and the forced decision fix the episode whatever stage 1 posted, so one
+        # cache serves every doubt_kmh (a doubt only adds seeds)
+        self.doubt_kmh = float(doubt_kmh)
         self.rows: dict[tuple[int, str], dict[str, Any]] = {}
         self.readings: dict[int, list[dict[str, Any]]] = {}
         self.replays, self.replay_s, self.steps = 0, 0.0, 0
@@ -83,7 +84,10 @@ class StagedOutcomes:
         import pandas as pd
 
         if self.path.is_file():
-            for r in pd.read_csv(self.path, keep_default_na=False).to_dict("records"):
+            f = pd.read_csv(self.path, keep_default_na=False)
+            # an episode that ends in a violation has no trip time (NaN, written empty)
+            f["trip_time_s"] = pd.to_numeric(f["trip_time_s"], errors="coerce")
+            for r in f.to_dict("records"):
                 r["violation"], r["held"] = bool(r["violation"]), bool(r["held"])
                 self.rows[(int(r["seed"]), str(r["force"]))] = r
         if self._rpath.is_file():
@@ -120,7 +124,7 @@ class StagedOutcomes:
             t = self.table
             self._runner = LaneRunner(t.env_id, t.config, lanes=t.lanes, threads=t.threads)
         runner = self._runner
-        proto = StagedRule(base, base, self.approach_kmh, force=HOLD)
+        proto = StagedRule(base, base, self.approach_kmh, doubt_kmh=self.doubt_kmh, force=HOLD)
         act, on_reset, copies = rule_actor(proto, runner)
         lane_of: dict[int, int] = {}
 
@@ -243,6 +247,23 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--base-seed", type=int, default=TRAIN_BASE_SEED)
     p.add_argument("--base", default="tuned_rule", help="stage 1 (a latched rule name)")
     p.add_argument("--approach-kmh", type=float, default=40.0)
+    p.add_argument(
+        "--doubt-kmh",
+        type=float,
+        default=0.0,
+        help="stage 1 postings at or below this speed are doubtful too (0: only its holds)",
+    )
+    p.add_argument(
+        "--start",
+        default=None,
+        metavar="JSON",
+        help="CMA-ES start: the stage 2 of this staged-rule file (default: the base's margins)",
+    )
+    p.add_argument(
+        "--name",
+        default="staged_rule",
+        help="without --out: writes agents/data/<name>_<env>_level<L>.json",
+    )
     p.add_argument("--windows", type=int, nargs="+", default=[1, 3, 5])
     p.add_argument("--sources", nargs="+", default=list(SOURCES), choices=SOURCES)
     p.add_argument(
@@ -285,7 +306,7 @@ def check(a: argparse.Namespace, table: Any) -> dict[str, Any]:
     there (safe, 300 s), so every violation is one the rule adds."""
     from agents.rollouts import LaneRunner, run_rule
 
-    path = Path(a.out) if a.out else tuned_rule_path(a.env, a.level, "staged_rule")
+    path = Path(a.out) if a.out else tuned_rule_path(a.env, a.level, a.name)
     rule = StagedRule.load(path, a.env, a.level)
     base0, n = a.check
     seeds = [base0 + i for i in range(n)]
@@ -305,18 +326,37 @@ def check(a: argparse.Namespace, table: Any) -> dict[str, Any]:
     runner.close()
     info = [out[s]["info"] for s in doubtful]
     trips = [float(i["trip_time_s"]) for i in info]
+    base_rows = _base_rows(table, rule.base, firsts, doubtful)
+    viol = int(sum(bool(i["violated"]) for i in info))
+    base_viol = int(sum(r["violation"] for r in base_rows))
     res = {
         "check_seeds": [seeds[0], seeds[-1]],
         "doubtful": len(doubtful),
+        "doubt_kmh": rule.doubt_kmh,
         "released": int(sum(verdicts[s]["verdict_kmh"] is not None for s in doubtful)),
-        "added_violations": int(sum(bool(i["violated"]) for i in info)),
-        "added_violation_rate_of_all": float(sum(bool(i["violated"]) for i in info) / n),
+        "violations_on_doubtful": viol,
+        "base_violations_on_doubtful": base_viol,
+        "added_violations": viol - base_viol,
+        "added_violation_rate_of_all": float((viol - base_viol) / n),
+        "base_doubtful_trip_time_s": float(np.nanmean([float(r["trip_time_s"]) for r in base_rows])),
         "doubtful_trip_time_s": float(np.mean(trips)),
         "doubtful_mean_speed_kmh": float(np.mean([3.6 * runner.route_length_m / t for t in trips])),
         "wall_s": round(time.perf_counter() - t0, 1),
     }
     print(json.dumps(res, indent=1))
     return res
+
+
+def _base_rows(table: Any, base: Any, firsts: dict[int, np.ndarray], seeds: list[int]) -> list[dict]:
+    """Stage 1's own episodes (outcome-table rows: a latched rule) on ``seeds``."""
+    from agents.common import speed_action
+
+    acts = {}
+    for s in seeds:
+        v = base.decide_kmh(first_observation(firsts[s], table.env))
+        acts[s] = speed_action(table.env, None if v is None else v / 3.6)
+    table.ensure((s, acts[s]) for s in seeds)
+    return [table.row(s, acts[s]) for s in seeds]
 
 
 def fit_window(a: argparse.Namespace, fit: Fit, base: Any, x0: np.ndarray, allowed: int) -> dict[str, Any]:
@@ -364,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.check:
         res = check(a, table)
         table.close()
-        dest = Path(a.out or tuned_rule_path(a.env, a.level, "staged_rule")).with_suffix(".check.json")
+        dest = Path(a.out or tuned_rule_path(a.env, a.level, a.name)).with_suffix(".check.json")
         dest.write_text(json.dumps(res, indent=1) + "\n", "utf-8")
         return 0
     seeds = [a.base_seed + i for i in range(a.seeds)]
@@ -373,20 +413,32 @@ def main(argv: list[str] | None = None) -> int:
     base = build_rule(a.base, env_id=a.env, level=a.level)
     firsts = {s: first_observation(o, table.env) for s, o in table.first_obs(seeds).items()}
     table.save()
-    doubtful = [s for s in seeds if base.decide_kmh(firsts[s]) is None]
-    print(f"{len(doubtful)} of {len(seeds)} training seeds doubtful (stage 1 holds)", flush=True)
+    posted = {s: base.decide_kmh(firsts[s]) for s in seeds}
+    doubtful = [s for s in seeds if posted[s] is None or posted[s] <= a.doubt_kmh]
+    n_hold = sum(posted[s] is None for s in doubtful)
+    print(
+        f"{len(doubtful)} of {len(seeds)} training seeds doubtful (stage 1 holds on {n_hold}, "
+        f"posts <= {a.doubt_kmh:g} km/h on {len(doubtful) - n_hold})",
+        flush=True,
+    )
+    raw_firsts = table.first_obs(doubtful)
+    base_rows = _base_rows(table, base, raw_firsts, doubtful)
+    base_viol = int(sum(r["violation"] for r in base_rows))
     if a.latched:  # the ablation: the same fit, decided and posted at the first observation
         outcomes = LatchedOutcomes(table, doubtful)
         a.windows = [1]
     else:
-        outcomes = StagedOutcomes(table, a.approach_kmh, cache=str(cache) != "none")
+        outcomes = StagedOutcomes(table, a.approach_kmh, cache=str(cache) != "none", doubt_kmh=a.doubt_kmh)
         outcomes.ensure([(s, HOLD) for s in doubtful], base)  # the readings of the approach
     sources = tuple(a.sources)
     x0 = np.full((len(sources), TunedRule.N_MARGINS), OFF)
-    for j, src in enumerate(sources):  # stage 2 = the base's margins: it holds where the base does
-        if src in getattr(base, "sources", {}):
-            x0[j] = base.sources[src]
-    allowed = int(np.floor(a.extra_violations * len(seeds) + 1e-9))
+    start = StagedRule.load(a.start, a.env, a.level).stage2 if a.start else base
+    for j, src in enumerate(sources):  # default: stage 2 = the base's margins (holds where it does)
+        if src in getattr(start, "sources", {}):
+            x0[j] = start.sources[src]
+    # the base's own violations on the doubtful seeds (its low postings can violate) plus the
+    # violations the staged rule may add
+    allowed = base_viol + int(np.floor(a.extra_violations * len(seeds) + 1e-9))
     results = []
     for w in a.windows:
         fit = Fit(outcomes, doubtful, w, sources)
@@ -397,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     # the fitted rule's own decisions must be the vectorised ones
     if a.latched and not a.out:
         raise SystemExit("--latched writes the ablation's figures to --out only")
-    fitted = StagedRule(base, stage2, a.approach_kmh, window=best["window"])
+    fitted = StagedRule(base, stage2, a.approach_kmh, doubt_kmh=a.doubt_kmh, window=best["window"])
     for s, avg, d in zip(doubtful, fit.avg, fit.decisions(best["x"]), strict=True):
         v = fitted.stage2.decide_kmh(avg)
         if (HOLD if v is None else f"{v:g}") != d:
@@ -411,7 +463,8 @@ def main(argv: list[str] | None = None) -> int:
         "base": a.base,
         "approach_kmh": None if a.latched else a.approach_kmh,
         "latched_ablation": bool(a.latched),
-        "doubt_kmh": 0.0,
+        "doubt_kmh": a.doubt_kmh,
+        "start": a.start,
         "window": best["window"],
         "stage2": {
             "source": sources[0],
@@ -423,13 +476,17 @@ def main(argv: list[str] | None = None) -> int:
         "objective": "max mean speed on the doubtful training seeds s.t. added violations <= allowed",
         "train_seeds": [seeds[0], seeds[-1]],
         "doubtful_seeds": len(doubtful),
-        "allowed_added_violations": allowed,
-        "train_added_violations": int(sum(r["violation"] for r in rows)),
+        "allowed_violations": allowed,
+        "allowed_added_violations": allowed - base_viol,
+        "base_violations_on_doubtful": base_viol,
+        "base_doubtful_mean_speed_kmh": float(np.mean([r["mean_speed_kmh"] for r in base_rows])),
+        "base_doubtful_trip_time_s": float(np.nanmean([float(r["trip_time_s"]) for r in base_rows])),
+        "train_added_violations": int(sum(r["violation"] for r in rows)) - base_viol,
         "train_released": int(sum(d != HOLD for d in dec)),
         "train_doubtful_mean_speed_kmh": float(np.mean([r["mean_speed_kmh"] for r in rows])),
-        "train_doubtful_trip_time_s": float(np.mean([r["trip_time_s"] for r in rows])),
+        "train_doubtful_trip_time_s": float(np.nanmean([r["trip_time_s"] for r in rows])),
         "train_doubtful_hold_only_trip_time_s": float(
-            np.mean([outcomes.rows[(s, HOLD)]["trip_time_s"] for s in doubtful])
+            np.nanmean([outcomes.rows[(s, HOLD)]["trip_time_s"] for s in doubtful])
         ),
         "per_window": [
             {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in results
@@ -441,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     outcomes.close()
     table.close()
-    dest = Path(a.out) if a.out else tuned_rule_path(a.env, a.level, "staged_rule")
+    dest = Path(a.out) if a.out else tuned_rule_path(a.env, a.level, a.name)
     dest.write_text(json.dumps(out, indent=1) + "\n", "utf-8")
     print(json.dumps({k: v for k, v in out.items() if k != "per_window"}, indent=1))
     return 0

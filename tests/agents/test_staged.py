@@ -236,3 +236,73 @@ def test_two_stage_latched_asks_stage_two_only_where_the_base_holds() -> None:
     assert TwoStageLatched(holds, runs).decide_kmh(first) == 120.0
     assert TwoStageLatched(runs, holds).decide_kmh(first) == 120.0  # the base runs: stage 2 unasked
     assert TwoStageLatched(holds, holds).decide_kmh(first) is None
+
+
+@pytest.mark.slow
+def test_tune_staged_doubt_extends_to_low_postings(tmp_path: Path) -> None:
+    """``--doubt-kmh 60``: the seeds where the tuned rule posts <= 60 km/h are doubtful too (on
+    training seeds 10000-10011 it holds on 10000 and 10007 and posts 60 and 50 on 10001 and
+    10010); the base's own violations there count in the allowance, the added ones stay within
+    the extra allowed, and the file loads as a rule with that doubt."""
+    import json
+
+    from agents import tune_staged
+
+    out = tmp_path / "staged_low.json"
+    argv = ["--seeds", "12", "--windows", "1", "--maxiter", "1", "--popsize", "4", "--outcome-cache", "none"]
+    argv += ["--doubt-kmh", "60", "--extra-violations", "0.1", "--out", str(out)]
+    assert tune_staged.main(argv) == 0
+    d = json.loads(out.read_text())
+    assert d["doubt_kmh"] == 60.0 and d["doubtful_seeds"] == 4
+    assert (
+        d["allowed_violations"]
+        == d["base_violations_on_doubtful"] + 1
+        == d["allowed_added_violations"] + (d["base_violations_on_doubtful"])
+    )
+    assert d["train_added_violations"] <= d["allowed_added_violations"]
+    rule = StagedRule.load(out, ENV, 1)
+    assert rule.doubt_kmh == 60.0
+    env = make_env(ENV, CFG, None, monitor=False)
+    obs, _ = env.reset(seed=10001)  # posted 60 km/h by stage 1: deferred now
+    assert rule.constant_action(obs, env) is None
+    obs, _ = env.reset(seed=10002)  # posted 100 km/h: the tuned rule's passage
+    assert rule.constant_action(obs, env) is not None
+    env.close()
+
+
+def test_zero_residual_scale_only_with_a_hold_output() -> None:
+    env = make_env(ENV, CFG, None, monitor=False)
+    from agents.common import TargetSpeedWrapper
+
+    with pytest.raises(ValueError, match="residual_scale"):
+        TargetSpeedWrapper(env, mode="residual", residual_rule="cwc_m0.3", residual_scale=0.0)
+    w = TargetSpeedWrapper(env, mode="residual_hold", residual_rule="cwc_m0.3", residual_scale=0.0)
+    assert w.residual_scale == 0.0 and w.action_space.shape == (2,)
+    env.close()
+
+
+@pytest.mark.slow
+def test_residual_staged_without_speed_residual_ignores_the_speed_output() -> None:
+    """``residual_scale`` 0: whatever a_v, the episode is the rule's (a_h = 0), on a seed where
+    stage 2 decides (10000) and one where stage 1 runs (10002); a_h still flips the decision."""
+    from agents.baselines import tuned_rule_path
+
+    if not tuned_rule_path(ENV, 1, "staged_rule").is_file():
+        pytest.skip("no fitted staged_rule")
+    wk = {"mode": "residual_staged", "residual_rule": "staged_rule", "residual_scale": 0.0, "hold_bias": 0.25}
+    wrapped = make_env(ENV, CFG, wk, monitor=False)
+
+    def run(seed, a):
+        obs, info = wrapped.reset(seed=seed)
+        n = 0
+        while True:
+            obs, r, term, trunc, info = wrapped.step(np.asarray(a, dtype=np.float32))
+            n += 1
+            if term or trunc:
+                return info["trip_time_s"], info["worst_index"], info["outcome"], n
+
+    for seed in (10000, 10002):
+        rule_run = run(seed, [0.0, 0.0])
+        assert run(seed, [1.0, 0.0]) == rule_run == run(seed, [-1.0, 0.0])
+    assert run(10000, [1.0, 0.0])[2] != "held" and run(10000, [1.0, 1.0])[2] == "held"
+    wrapped.close()
