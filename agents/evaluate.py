@@ -248,12 +248,22 @@ def fast_rows(
                 print(f"{spec}: per-episode path ({e})", file=sys.stderr)
                 rest.append(spec)
                 continue
-            out = run_model(policy, runner, seeds, None, actor=actor)
+            base = base_passages(spec, wrapper_kwargs_for(spec, wk), args, cfg, cache, seeds)
+            lanes = [s for s in seeds if s not in base]
+            out = run_model(policy, runner, lanes, None, actor=actor) if lanes else {}
             length = runner.route_length_m
             for s in seeds:
+                if s in base:
+                    rows.append(base[s])
+                    continue
                 e = out[s]
                 rows.append(
                     _episode_row(spec, s, e["ret"], e["steps"], False, e["worst_start"], e["info"], length)
+                )
+            if base:
+                print(
+                    f"{spec}: {len(base)} episodes from the outcome table, {len(lanes)} on the lanes",
+                    file=sys.stderr,
                 )
         elif getattr(policy, "stepwise", False):  # a rule that decides during the episode
             rows += stepwise_rows(args, cfg, cache, spec, policy, seeds)
@@ -274,23 +284,44 @@ def fast_rows(
     return rows, rest
 
 
-def stepwise_rows(
+def base_passages(
+    spec: str,
+    wk: dict[str, Any] | None,
+    args: argparse.Namespace,
+    cfg: dict[str, Any],
+    cache: Any,
+    seeds: list[int],
+) -> dict[int, dict[str, Any]]:
+    """A ``residual_staged`` model without speed residual (``residual_scale`` 0) on the passages
+    its staged rule does not defer: the action it sends is the rule's constant one at every step
+    (V = V_rule (1 + 0 a_v), the hold output unused), so the episode is the outcome table's row of
+    that action (``tests/agents/test_staged.py`` checks it against the lanes). Empty for any
+    other model."""
+    from agents.baselines import build_rule
+
+    wk = dict(wk or {})
+    if wk.get("mode") != "residual_staged" or float(wk.get("residual_scale", 0.3)) != 0.0:
+        return {}
+    rule = build_rule(str(wk["residual_rule"]), env_id=args.env, level=args.level)
+    if not hasattr(rule, "constant_action"):
+        return {}
+    return _constant_rows(args, cfg, cache, spec, rule, seeds)
+
+
+def _constant_rows(
     args: argparse.Namespace, cfg: dict[str, Any], cache: Any, spec: str, policy: Any, seeds: list[int]
-) -> list[dict[str, Any]]:
-    """Rows of a rule that decides during the episode (``staged_rule``): where it posts one
-    constant action from the first observation (``policy.constant_action``), the outcome
-    table's row of that action (the same episode); the other seeds on the lanes."""
+) -> dict[int, dict[str, Any]]:
+    """The outcome-table rows (labelled ``spec``) of the seeds on which ``policy`` posts one
+    constant action from the first observation (``policy.constant_action``)."""
     from agents.outcomes import ROW_KEYS, OutcomeTable
     from agents.report import group_of, policy_label
-    from agents.rollouts import LaneRunner, run_rule
 
     table = OutcomeTable(args.env, cfg, cache, lanes=args.lanes, threads=args.threads)
     const = {}
-    if hasattr(policy, "constant_action"):
-        for s, obs in table.first_obs(seeds).items():
-            a = policy.constant_action(obs, table.env)
-            if a is not None:
-                const[s] = np.asarray(a, dtype=np.float32).reshape(1)
+    for s, obs in table.first_obs(seeds).items():
+        a = policy.constant_action(obs, table.env)
+        if a is not None:
+            const[s] = np.asarray(a, dtype=np.float32).reshape(1)
     table.ensure(const.items())
     label = policy_label(spec)
     rows = {
@@ -302,7 +333,20 @@ def stepwise_rows(
         }
         for s, a in const.items()
     }
-    rest = [s for s in seeds if s not in const]
+    table.close()
+    return rows
+
+
+def stepwise_rows(
+    args: argparse.Namespace, cfg: dict[str, Any], cache: Any, spec: str, policy: Any, seeds: list[int]
+) -> list[dict[str, Any]]:
+    """Rows of a rule that decides during the episode (``staged_rule``): where it posts one
+    constant action from the first observation (``policy.constant_action``), the outcome
+    table's row of that action (the same episode); the other seeds on the lanes."""
+    from agents.rollouts import LaneRunner, run_rule
+
+    rows = _constant_rows(args, cfg, cache, spec, policy, seeds) if hasattr(policy, "constant_action") else {}
+    rest = [s for s in seeds if s not in rows]
     if rest:
         runner = LaneRunner(args.env, cfg, lanes=args.lanes, threads=args.threads)
         out = run_rule(policy, runner, rest)
@@ -312,8 +356,10 @@ def stepwise_rows(
                 spec, s, e["ret"], e["steps"], False, e["worst_start"], e["info"], runner.route_length_m
             )
         runner.close()
-    print(f"{spec}: {len(const)} episodes from the outcome table, {len(rest)} on the lanes", file=sys.stderr)
-    table.close()
+    print(
+        f"{spec}: {len(seeds) - len(rest)} episodes from the outcome table, {len(rest)} on the lanes",
+        file=sys.stderr,
+    )
     return [rows[s] for s in seeds]
 
 

@@ -26,7 +26,7 @@ pytest.importorskip("stable_baselines3")
 from agents import evaluate as ev  # noqa: E402
 from agents.baselines import StagedRule, TunedRule, build_rule  # noqa: E402
 from agents.common import make_env  # noqa: E402
-from agents.rollouts import LaneRunner, run_rule  # noqa: E402
+from agents.rollouts import LaneRunner, run_model, run_rule  # noqa: E402
 
 ENV = "railwind/SpeedAdvisory-v1"
 CFG = {"level": 1, "reward_cost_weight": 0.0}
@@ -306,3 +306,46 @@ def test_residual_staged_without_speed_residual_ignores_the_speed_output() -> No
         assert run(seed, [1.0, 0.0]) == rule_run == run(seed, [-1.0, 0.0])
     assert run(10000, [1.0, 0.0])[2] != "held" and run(10000, [1.0, 1.0])[2] == "held"
     wrapped.close()
+
+
+class _Const2:
+    """A stand-in model with two outputs (ModelPolicy's interface): [a_v, a_h] whatever the obs."""
+
+    obs_rms = None
+
+    def __init__(self, a_v: float, a_h: float) -> None:
+        self.a = np.array([a_v, a_h], dtype=np.float32)
+
+    def __call__(self, obs, env):
+        return self.a
+
+
+@pytest.mark.slow
+def test_zero_scale_model_on_running_passages_is_the_outcome_table_row(tmp_path: Path) -> None:
+    """What ``evaluate.base_passages`` relies on: a ``residual_staged`` policy with
+    ``residual_scale`` 0 on a passage stage 1 does not defer sends the rule's constant action
+    every step, so its lane episode equals the outcome table's row of that action, key by key
+    (seeds 10001/10002 run; 10000 is deferred and absent from the lookup)."""
+    from agents.baselines import tuned_rule_path
+    from agents.outcomes import ROW_KEYS
+
+    if not tuned_rule_path(ENV, 1, "staged_rule").is_file():
+        pytest.skip("no fitted staged_rule")
+    args = ev.build_parser().parse_args(["--env", ENV, "--level", "1", "--policies", "x", "--lanes", "2"])
+    cfg, _ = ev.eval_config(args)
+    wk = {"mode": "residual_staged", "residual_rule": "staged_rule", "residual_scale": 0.0, "hold_bias": 0.25}
+    seeds = [10000, 10001, 10002]
+    base = ev.base_passages("m", wk, args, cfg, tmp_path, seeds)
+    assert sorted(base) == [10001, 10002]
+    assert ev.base_passages("m", {**wk, "residual_scale": 0.1}, args, cfg, tmp_path, seeds) == {}
+    runner = LaneRunner(ENV, cfg, lanes=2, threads=1)
+    out = run_model(_Const2(0.9, 0.6), runner, [10001, 10002], wk)
+    for s in (10001, 10002):
+        e = out[s]
+        row = ev._episode_row(
+            "m", s, e["ret"], e["steps"], False, e["worst_start"], e["info"], runner.route_length_m
+        )
+        for k in ROW_KEYS:
+            a, b = row[k], base[s][k]
+            assert a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b)), (s, k)
+    runner.close()
