@@ -1,17 +1,17 @@
 algo: ppo_lag
 env: railwind/SpeedAdvisory-v1
 level: 1
-seed: 2
-n_timesteps: 150000
+seed: 1
+n_timesteps: 300000
 n_envs: null
 hyperparams: null
 hp:
 - 'wrapper_kwargs={mode: residual_staged, residual_rule: staged_rule, residual_scale:
-  0.3, hold_bias: 0.25}'
+  0.0, hold_bias: 0.25}'
 env_config: []
-run_dir: agents/runs/ppo_lag_staged_level1_2
+run_dir: agents/runs/ppo_lag_decide_level1_1
 subproc: false
 vec: auto
 validate: 0
 threads: 1
-quiet: true
+quiet: false

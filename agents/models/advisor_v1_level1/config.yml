@@ -8,10 +8,10 @@ hyperparams:
   wrapper_kwargs:
     mode: residual_staged
     residual_rule: staged_rule
-    residual_scale: 0.3
+    residual_scale: 0.0
     hold_bias: 0.25
   n_envs: 16
-  n_timesteps: 150000
+  n_timesteps: 300000
   policy: MlpPolicy
   normalize:
     norm_obs: true
