@@ -72,26 +72,6 @@ def stratified_sample(rows: dict[tuple[int, float], dict[str, Any]], n: int, see
     return out
 
 
-def replay_differences(env_id: str, config: dict[str, Any], stored: dict, keys: list[tuple], lanes: int):
-    """Replay ``keys`` with ``config`` (an in-memory table) and list ``(seed, action, key,
-    stored, now)`` for every value that is not bitwise the stored one; also the replay's
-    wall time [s] and env steps."""
-    from agents.outcomes import ROW_KEYS, OutcomeTable, _same_value
-
-    fresh = OutcomeTable(env_id, config, None, lanes=lanes, threads=1)
-    try:
-        fresh.ensure((s, np.array([a], dtype=np.float32)) for s, a in keys)
-        diffs = [
-            (s, a, k, stored[(s, a)][k], fresh.rows[(s, a)][k])
-            for s, a in keys
-            for k in ROW_KEYS
-            if not _same_value(stored[(s, a)][k], fresh.rows[(s, a)][k])
-        ]
-        return diffs, fresh.replay_s, fresh.replay_steps
-    finally:
-        fresh.close()
-
-
 def derive(
     env_id: str,
     source_cfg: dict[str, Any],
@@ -108,7 +88,7 @@ def derive(
     ``<target>.derived.json`` (without writing it when ``cache_dir`` is None). Raises
     ``ValueError`` for incompatible configs and ``RuntimeError`` when a replayed value differs
     (then nothing is copied)."""
-    from agents.outcomes import OutcomeTable, table_name
+    from agents.outcomes import OutcomeTable, replay_differences, table_name
 
     check_compatible(source_cfg, target_cfg)
     if source_rows is None:

@@ -161,6 +161,22 @@ def _route_length(env) -> float:
     return float(route.length_m) if route is not None else math.nan
 
 
+def lane_row(spec: str, seed: int, summary: dict[str, Any], route_length_m: float) -> dict[str, Any]:
+    """:func:`_episode_row` of an episode run on the batched lanes (the summary that
+    :class:`agents.rollouts.LaneRunner` hands over: ``ret``, ``steps``, ``worst_start``,
+    ``info``)."""
+    return _episode_row(
+        spec,
+        seed,
+        summary["ret"],
+        summary["steps"],
+        False,
+        summary["worst_start"],
+        summary["info"],
+        route_length_m,
+    )
+
+
 def _episode_row(
     spec: str,
     seed: int,
@@ -256,10 +272,7 @@ def fast_rows(
                 if s in base:
                     rows.append(base[s])
                     continue
-                e = out[s]
-                rows.append(
-                    _episode_row(spec, s, e["ret"], e["steps"], False, e["worst_start"], e["info"], length)
-                )
+                rows.append(lane_row(spec, s, out[s], length))
             if base:
                 print(
                     f"{spec}: {len(base)} episodes from the outcome table, {len(lanes)} on the lanes",
@@ -351,10 +364,7 @@ def stepwise_rows(
         runner = LaneRunner(args.env, cfg, lanes=args.lanes, threads=args.threads)
         out = run_rule(policy, runner, rest)
         for s in rest:
-            e = out[s]
-            rows[s] = _episode_row(
-                spec, s, e["ret"], e["steps"], False, e["worst_start"], e["info"], runner.route_length_m
-            )
+            rows[s] = lane_row(spec, s, out[s], runner.route_length_m)
         runner.close()
     print(
         f"{spec}: {len(seeds) - len(rest)} episodes from the outcome table, {len(rest)} on the lanes",

@@ -238,23 +238,9 @@ class OutcomeTable:
         keys = sorted(self.rows)
         pick = np.random.default_rng(seed).choice(len(keys), min(n_rows, len(keys)), replace=False)
         sample = [keys[i] for i in sorted(pick)]
-        fresh = OutcomeTable(self.env_id, self.config, None, lanes=self.lanes, threads=self.threads)
-        try:
-            fresh.ensure((s, np.array([a], dtype=np.float32)) for s, a in sample)
-            diffs = [
-                (s, a, k, self.rows[(s, a)][k], fresh.rows[(s, a)][k])
-                for s, a in sample
-                for k in ROW_KEYS
-                if not _same_value(self.rows[(s, a)][k], fresh.rows[(s, a)][k])
-            ]
-            now = fresh.first_obs(sorted({s for s, _ in sample}))
-            diffs += [
-                (s, math.nan, "first_obs", None, None)
-                for s, obs in now.items()
-                if s in self.first and self.first[s].tobytes() != obs.astype(np.float32).tobytes()
-            ]
-        finally:
-            fresh.close()
+        diffs, _, _ = replay_differences(
+            self.env_id, self.config, self.rows, sample, self.lanes, self.threads, first=self.first
+        )
         return diffs
 
     # ------------------------------------------------------------------ filling
@@ -273,18 +259,9 @@ class OutcomeTable:
         return self._runner
 
     def _store(self, job: Job, summary: dict[str, Any]) -> None:
-        from agents.evaluate import _episode_row
+        from agents.evaluate import lane_row
 
-        row = _episode_row(
-            "table",
-            job.seed,
-            summary["ret"],
-            summary["steps"],
-            False,
-            summary["worst_start"],
-            summary["info"],
-            self.route_length_m,
-        )
+        row = lane_row("table", job.seed, summary, self.route_length_m)
         out = {"seed": job.seed, "action": float(job.action[0]), **{k: row[k] for k in ROW_KEYS}}
         self.rows[(job.seed, float(job.action[0]))] = out
         self.replays += 1
@@ -408,6 +385,40 @@ class OutcomeTable:
         if self._runner is not None:
             self._runner.close()
         self.env.close()
+
+
+def replay_differences(
+    env_id: str,
+    config: dict[str, Any],
+    stored: dict[tuple[int, float], dict[str, Any]],
+    keys: Sequence[tuple[int, float]],
+    lanes: int,
+    threads: int = 1,
+    first: dict[int, np.ndarray] | None = None,
+) -> tuple[list[tuple[int, float, str, Any, Any]], float, int]:
+    """Replay the (seed, action) ``keys`` with ``config`` (an in-memory table) and list
+    ``(seed, action, key, stored, now)`` for every value of ``stored`` that is not bitwise the
+    replayed one, and, with ``first``, each seed whose stored first observation differs; also
+    the replay's wall time [s] and env steps."""
+    fresh = OutcomeTable(env_id, config, None, lanes=lanes, threads=threads)
+    try:
+        fresh.ensure((s, np.array([a], dtype=np.float32)) for s, a in keys)
+        diffs = [
+            (s, a, k, stored[(s, a)][k], fresh.rows[(s, a)][k])
+            for s, a in keys
+            for k in ROW_KEYS
+            if not _same_value(stored[(s, a)][k], fresh.rows[(s, a)][k])
+        ]
+        if first is not None:
+            now = fresh.first_obs(sorted({s for s, _ in keys}))
+            diffs += [
+                (s, math.nan, "first_obs", None, None)
+                for s, obs in now.items()
+                if s in first and first[s].tobytes() != obs.astype(np.float32).tobytes()
+            ]
+        return diffs, fresh.replay_s, fresh.replay_steps
+    finally:
+        fresh.close()
 
 
 def _same_value(a: Any, b: Any) -> bool:

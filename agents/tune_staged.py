@@ -112,7 +112,7 @@ class StagedOutcomes:
 
     def ensure(self, pairs: list[tuple[int, str]], base: Any) -> None:
         """Replay the (seed, decision) pairs not known yet; decision ``"hold"`` or ``"<km/h>"``."""
-        from agents.evaluate import _episode_row
+        from agents.evaluate import lane_row
         from agents.outcomes import ROW_KEYS
         from agents.rollouts import Job, LaneRunner, rule_actor
 
@@ -135,16 +135,7 @@ class StagedOutcomes:
 
         def done(job: Job, summary: dict[str, Any]) -> None:
             rule = copies[lane_of[id(job)]]
-            row = _episode_row(
-                "staged",
-                job.seed,
-                summary["ret"],
-                summary["steps"],
-                False,
-                summary["worst_start"],
-                summary["info"],
-                runner.route_length_m,
-            )
+            row = lane_row("staged", job.seed, summary, runner.route_length_m)
             if rule.decision is None:
                 raise RuntimeError(f"seed {job.seed}: stage 1 did not defer (not a doubtful seed)")
             self.rows[(job.seed, job.tag)] = {
