@@ -13,6 +13,9 @@ Names (``evaluate.py --policies``):
   the hold open and a second CWC decision, on the later readings, at the last step a hold is
   possible (:class:`StagedRule`; ``agents/tune_staged.py``; parameters in
   ``agents/data/staged_rule_<env>_level<L>.json``).
+* ``risk_advisor``: a learned latched advisor (level 1): per passage the grid speed or hold of
+  largest nominal speed - mu * P(violation), the risk from a gradient-boosting model of the
+  outcome table's training seeds (:mod:`agents.risk_advisor`; ``agents/data/risk_advisor_*``).
 * ``hold_always``: hold before the exposed section (envs with a hold).
 * ``oracle``: the hindsight oracle's fastest safe constant action for the episode's seed.
 """
@@ -43,6 +46,7 @@ RULE_NAMES = (
     "cwc_m<margin>",
     "tuned_rule",
     "staged_rule",
+    "risk_advisor",
     "hold_always",
     "oracle",
 )
@@ -102,6 +106,13 @@ def build_rule(name: str, env_id: str | None = None, level: int | None = None):
         st = d["stage2"]
         base = build_rule(d.get("base", "tuned_rule"), env_id=env_id, level=level)
         return TwoStageLatched(base, TunedRule(st["margins"], st["source"], extra=st.get("extra_sources")))
+    if name == "risk_advisor" or name.startswith("risk:"):  # risk:<path>: another fit's JSON
+        from agents.risk_advisor import RiskAdvisor
+
+        path = Path(name[5:]) if name.startswith("risk:") else tuned_rule_path(env_id, level, "risk_advisor")
+        if not path.is_file():
+            raise FileNotFoundError(f"{name}: no fitted advisor at {str(path)!r}; run agents/risk_advisor.py")
+        return RiskAdvisor.load(path)
     if name == "hold_always":
         return HoldAlways()
     if name == "oracle":
