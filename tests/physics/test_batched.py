@@ -176,6 +176,36 @@ def test_new_wind_between_calls_is_used():
     assert not np.array_equal(batch[0].x, batch[1].x)
 
 
+def test_record_reused_only_when_no_chunk_holds_it():
+    # issue 11: the batch writes each call's record into the last call's arrays when nothing
+    # refers to them any more (warm memory, no page faults); a chunk the caller still holds
+    # must never be overwritten, and reused or not, the records equal the scalar kernel's.
+    profiles: dict = {}
+    batch = [_lane(1, profiles), _lane(2, profiles)]
+    scalar = [_lane(1, profiles), _lane(2, profiles)]
+    bs = BatchSimulator(batch, threads=1)
+    kept = bs.advance(100, LANES[1][1], KAPPA, CANT)  # held: the next call needs new arrays
+    kept_copy = [(c.wheel.copy(), c.aero.copy(), c.x.copy()) for c in kept]
+    first = bs._records[1]
+    for sb, ss, c in zip(batch, scalar, kept, strict=True):
+        _assert_same(c, ss.advance(100, LANES[1][1], KAPPA, CANT), sb, ss)
+    bs.advance(100, LANES[1][1], KAPPA, CANT)  # dropped at once: its arrays are free again
+    assert bs._records[1] is not first
+    second = bs._records[1]
+    for c, (w, a, x) in zip(kept, kept_copy, strict=True):
+        assert np.array_equal(c.wheel, w) and np.array_equal(c.aero, a) and np.array_equal(c.x, x)
+    for ss in scalar:
+        ss.advance(100, LANES[1][1], KAPPA, CANT)
+    chunks = bs.advance(100, LANES[1][1], KAPPA, CANT)
+    assert bs._records[1] is second  # reused
+    for sb, ss, c in zip(batch, scalar, chunks, strict=True):
+        _assert_same(c, ss.advance(100, LANES[1][1], KAPPA, CANT), sb, ss)
+    del chunks, c
+    view = bs.record_wheel  # a view the caller keeps blocks reuse too
+    bs.advance(100, LANES[1][1], KAPPA, CANT)
+    assert bs._records[1] is not second and view.base is second.base
+
+
 def test_two_blocks_on_two_threads_bit_identical():
     # more lanes than one block: the blocks run on two threads (and the last one is padded)
     from railwind.physics.batched import W

@@ -654,7 +654,8 @@ class SpeedAdvisoryV1Env(SpeedAdvisoryEnv):
         status = 0
         if plan.integrate:
             status = chunk.status
-            self._last_wheel, self._last_aero = chunk.wheel[-1], chunk.aero[-1]
+            # copies: a view would keep the vector env's whole block record alive (and new)
+            self._last_wheel, self._last_aero = chunk.wheel[-1].copy(), chunk.aero[-1].copy()
             if chunk.wheel.shape[0] <= 1:
                 idx = None
             else:

@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 import os
 import platform
+import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -1022,6 +1023,23 @@ class BatchSimulator:
         self._slots: dict[int, tuple[int, object]] = {}
         self.specialise = bool(specialise)
         self.record_wheel: np.ndarray | None = None
+        self._records: tuple[np.ndarray, ...] = ()
+
+    def _record_buffers(self, shapes: tuple[tuple[int, ...], ...]) -> tuple[np.ndarray, ...]:
+        """The record arrays of this call: the last call's, when they have these shapes and no
+        chunk or other view of them is alive (CPython's reference counts: a view holds a
+        reference to the memory's owner, ``aligned_empty``'s buffer), else new ones. Reused,
+        the record is written into memory that is mapped and warm; a new 20 MB record costs
+        page faults on first touch in every call (a vector env's step, a benchmark's chunk),
+        and where it lands depends on the process's allocation history."""
+        self.record_wheel = None
+        old = self._records
+        if len(old) == len(shapes) and all(
+            x.shape == s and sys.getrefcount(x.base) == 2 for x, s in zip(old, shapes, strict=True)
+        ):
+            return old
+        self._records = tuple(aligned_empty(s) for s in shapes)
+        return self._records
 
     def _check(self, sims: list[Simulator]) -> None:
         for i, s in enumerate(sims):
@@ -1163,9 +1181,13 @@ class BatchSimulator:
         # block-major in the arena's layout (lane fastest): a record row is a contiguous copy;
         # a lane's chunk is a strided view of it (_unpack)
         nb = self.n_blocks
-        out_x = aligned_empty((nb, rows if record_state else 1, dofs.N_STATE * W))
-        out_wheel = aligned_empty((nb, rows, N_WHEEL_ROWS * 8 * W))
-        out_aero = aligned_empty((nb, rows, N_AERO * W))
+        out_x, out_wheel, out_aero = self._record_buffers(
+            (
+                (nb, rows if record_state else 1, dofs.N_STATE * W),
+                (nb, rows, N_WHEEL_ROWS * 8 * W),
+                (nb, rows, N_AERO * W),
+            )
+        )
         steps, nrec = np.zeros(n_lanes, dtype=np.int64), np.zeros(n_lanes, dtype=np.int64)
         args = (
             n_steps,
