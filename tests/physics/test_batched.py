@@ -206,6 +206,30 @@ def test_record_reused_only_when_no_chunk_holds_it():
     assert bs._records[1] is not second and view.base is second.base
 
 
+def test_lanes_at_different_times_bit_identical():
+    # a vector env's vehicles start at different times, so in a step some lanes' first-stage
+    # time repeats the last stage's bit for bit and others' does not: the block then reuses no
+    # inputs (_times_repeat) and must still equal the scalar kernel, which recomputes exactly
+    # when its own time does not repeat.
+    profiles: dict = {}
+    picks = [0, 1, 4, 8, 10, 0, 1, 4]
+    starts = [0.0, 0.1, 0.3, 1.7, 2.05, 0.0005 * 7, 12.345, 100.0 / 3.0]
+    batch = [_lane(i, profiles) for i in picks]
+    scalar = [_lane(i, profiles) for i in picks]
+    for sb, ss, t0 in zip(batch, scalar, starts, strict=True):
+        sb.t_s = ss.t_s = t0
+    bs = BatchSimulator(batch, threads=1)
+    repeats = []
+    for _ in range(2):
+        chunks = bs.advance(300, [LANES[i][1] for i in picks], KAPPA, CANT, record_every=2)
+        for cb, sb, ss, i in zip(chunks, batch, scalar, picks, strict=True):
+            _assert_same(cb, ss.advance(300, LANES[i][1], KAPPA, CANT, record_every=2), sb, ss)
+    for t0 in starts:  # the case this test is for: some lanes repeat in a step and some do not
+        t = [t0 + k * DT for k in range(301)]
+        repeats.append(sum((t[k - 1] + DT) == t[k] for k in range(1, 301)))
+    assert 0 < min(repeats) and max(repeats) < 300 and len(set(repeats)) > 1, repeats
+
+
 def test_two_blocks_on_two_threads_bit_identical():
     # more lanes than one block: the blocks run on two threads (and the last one is padded)
     from railwind.physics.batched import W
