@@ -365,8 +365,10 @@ import sys, time
 sys.path.insert(0, {bench_dir!r})
 from bench_core import BatchRun, ScalarRun, keep_freed_memory
 keep_freed_memory()
-run = ScalarRun() if {lanes} == 0 else BatchRun({lanes}, 1)
+lanes = int(sys.stdin.readline())
+run = ScalarRun() if lanes == 0 else BatchRun(lanes, 1)
 run(10)
+print("ready", flush=True)
 for line in sys.stdin:
     steps = int(line)
     c0, t0 = time.thread_time(), time.perf_counter()
@@ -379,14 +381,29 @@ class OtherRun:
     """The scalar kernel (``lanes`` 0) or the batched kernel of another source tree (``src`` of
     an older commit, or of a variant) in a child process (with extra environment variables
     ``env``, such as ``NUMBA_CPU_FEATURES``) that runs a chunk when told, so it interleaves with
-    this process's figures. Its clocks are read in the child."""
+    this process's figures. Its clocks are read in the child.
 
-    def __init__(self, src: str, lanes: int = 0, env: dict | None = None) -> None:
+    The process starts here and builds its run when :meth:`build` gives it the lane count, so
+    that all children can be started before this process allocates any batch: a fork after the
+    allocation cost this process's batch its transparent huge pages (the written arrays are
+    copy-on-write after a fork; the kernel splits their 2 MB pages on the next write) and
+    0.66-0.70 against 0.58-0.62 µs per vehicle-step (in-process against a child, same code,
+    interleaved, pinned), which made the JSON's in-process figure the slow one in every run."""
+
+    def __init__(self, src: str, env: dict | None = None) -> None:
         env = dict(os.environ, PYTHONPATH=src, **(env or {}))
-        code = OTHER_CHILD.format(bench_dir=os.path.dirname(os.path.abspath(__file__)), lanes=lanes)
+        code = OTHER_CHILD.format(bench_dir=os.path.dirname(os.path.abspath(__file__)))
         self.proc = subprocess.Popen(
             [sys.executable, "-c", code], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
         )
+
+    def build(self, lanes: int = 0) -> OtherRun:
+        """Build the scalar run (0) or a batch of ``lanes`` vehicles in the child; wait for it."""
+        self.proc.stdin.write(f"{lanes}\n")
+        self.proc.stdin.flush()
+        if self.proc.stdout.readline().strip() != "ready":
+            raise RuntimeError(f"benchmark child ({lanes} lanes) did not start")
+        return self
 
     def timed(self, steps: int) -> tuple[float, float]:
         self.proc.stdin.write(f"{steps}\n")
@@ -476,12 +493,22 @@ def kernels_side_by_side(
     lanes are checked bit for bit against the scalar kernel."""
     import tempfile
 
+    import railwind
     from railwind.physics import batched
 
     n_cpu = os.cpu_count() or 1
     chunk_s = chunk_ms * 1e-3
     kept = keep_freed_memory()
     lib = build_cpp(tempfile.mkdtemp(prefix="railwind-cpp-"))
+    # every child process first, before this process allocates a batch (OtherRun's docstring)
+    src = os.path.dirname(os.path.dirname(os.path.abspath(railwind.__file__)))
+    children = {}
+    if other_src:
+        children["other"], children["other_batched"] = OtherRun(other_src), OtherRun(other_src)
+    if avx512:
+        children["batched512"] = OtherRun(src, env={"NUMBA_CPU_FEATURES": features_512()})
+    if batched_child:
+        children["batched_child"] = OtherRun(src)
     scalar = ScalarRun()
     cpp = CppRun(lib) if lib is not None else None
     ref = build()
@@ -497,16 +524,8 @@ def kernels_side_by_side(
     runs = {"scalar": scalar, "batched": BatchRun(best, 1)}
     if cpp is not None:
         runs["cpp"] = cpp
-    if other_src:
-        runs["other"] = OtherRun(other_src)
-        runs["other_batched"] = OtherRun(other_src, best)
-    import railwind
-
-    src = os.path.dirname(os.path.dirname(os.path.abspath(railwind.__file__)))
-    if avx512:
-        runs["batched512"] = OtherRun(src, best, env={"NUMBA_CPU_FEATURES": features_512()})
-    if batched_child:
-        runs["batched_child"] = OtherRun(src, best)
+    for name, child in children.items():
+        runs[name] = child.build(0 if name == "other" else best)
     per = {k: (best if "batched" in k else 1) for k in runs}
     rows = interleaved(runs, per, rounds, chunk_s)
     for run in runs.values():
