@@ -172,7 +172,9 @@ def test_new_wind_between_calls_is_used():
             cs = ss.advance(200, LANES[1][1], KAPPA, CANT, record_state=False)
             _assert_same(cb, cs, sb, ss)
             assert cb.status == STATUS_OK
-    assert bs._irr.shape[0] == 1
+        if k == 0:
+            windows = list(bs._win)
+    assert bs._win == windows  # a new wind does not refill the rail windows
     assert not np.array_equal(batch[0].x, batch[1].x)
 
 
@@ -230,6 +232,31 @@ def test_lanes_at_different_times_bit_identical():
     assert 0 < min(repeats) and max(repeats) < 300 and len(set(repeats)) > 1, repeats
 
 
+def test_rail_windows_across_calls_and_past_the_profile_end():
+    # issue 11: each lane looks up its rails in a window of its profile, refilled when a call
+    # leaves it. Many short calls walk the lanes across window refills, and a short profile
+    # (30 m at up to 40 m/s) takes them past its end, where the last value is held: the lanes
+    # must still equal the scalar kernel bit for bit, call by call.
+    from railwind.physics.batched import RAIL_WINDOW_NODES
+
+    picks = [0, 1, 4, 8]
+    short = generate_irregularities("high", np.random.default_rng(21), 30.0)
+    profiles: dict = {LANES[4][4]: short, LANES[8][4]: short}  # lanes 4 and 8 on the short one
+    batch = [_lane(i, profiles) for i in picks]
+    scalar = [_lane(i, profiles) for i in picks]
+    speeds = [LANES[i][1] for i in picks]
+    bs = BatchSimulator(batch, threads=1)
+    starts = set()
+    for _ in range(12):
+        chunks = bs.advance(250, speeds, KAPPA, CANT, record_every=5)
+        starts.add(bs._win[0][0])
+        for cb, sb, ss, v in zip(chunks, batch, scalar, speeds, strict=True):
+            _assert_same(cb, ss.advance(250, v, KAPPA, CANT, record_every=5), sb, ss)
+    assert len(starts) > 1, "lane 0 never left its window"  # ds-dependent: see RAIL_WINDOW_NODES
+    assert all(s.s_m > 30.0 for s in batch[2:])  # past the short profile's end
+    assert RAIL_WINDOW_NODES >= 2
+
+
 def test_two_blocks_on_two_threads_bit_identical():
     # more lanes than one block: the blocks run on two threads (and the last one is padded)
     from railwind.physics.batched import W
@@ -247,19 +274,19 @@ def test_two_blocks_on_two_threads_bit_identical():
 
 def test_replace_sims_packs_only_the_new_profile():
     # a vector env's reset gives one lane a new Simulator on a new profile: the batch keeps
-    # the other lanes' packed profiles and still equals the scalar kernel
+    # the other lanes' rail windows and still equals the scalar kernel
     profiles: dict = {}
     batch = [_lane(0, profiles), _lane(1, profiles)]
     scalar = [_lane(0, profiles), _lane(1, profiles)]
     bs = BatchSimulator(batch, threads=1)
     for cb, sb, ss in zip(bs.advance(200, 30.0, KAPPA, CANT), batch, scalar, strict=True):
         _assert_same(cb, ss.advance(200, 30.0, KAPPA, CANT), sb, ss)
-    slot0 = bs._profile_of[0]
+    win0 = bs._win[0]
     batch[1], scalar[1] = _lane(4, profiles), _lane(4, profiles)
     bs.replace_sims(batch)
     for cb, sb, ss in zip(bs.advance(200, 30.0, KAPPA, CANT), batch, scalar, strict=True):
         _assert_same(cb, ss.advance(200, 30.0, KAPPA, CANT), sb, ss)
-    assert bs._profile_of[0] == slot0 and bs._irr.shape[0] == 2
+    assert bs._win[0] == win0 and bs._win_src[1] is batch[1]._irr[2]
     with pytest.raises(ParameterError, match="sims has 0 simulators"):
         bs.replace_sims([])
 

@@ -282,22 +282,25 @@ def _aero_coefficients_lane(ang, k, tab):
 
 
 @njit(**JIT_INLINE)
-def _rails(irr, pi, nn, s0, ds, s):
-    """railwind.physics.irregularities.hermite_eval at arc length ``s`` [m] on profile ``pi``
-    of ``irr`` (n_profiles, M, 8): node j holds the four channel values then their slopes, so
-    one lookup reads two contiguous runs instead of sixteen rows. The same operations and rules
-    (zero fill before the start, NaN for NaN, hold at the end); returns y_rL, y_rR, z_rL, z_rR
-    [m] and their slopes [m/m] (as values, not stores into the arena: 2.5x faster)."""
+def _rails(irr, pi, j0, nn, s0, ds, s):
+    """railwind.physics.irregularities.hermite_eval at arc length ``s`` [m] on the profile of
+    lane ``pi``, whose nodes ``j0 ..`` are row ``pi`` of ``irr`` (n_lanes, M, 8; node j at
+    ``irr[pi, j - j0]``, :meth:`BatchSimulator._pack_rails`): a node holds the four channel
+    values then their slopes, so one lookup reads two contiguous runs instead of sixteen rows.
+    The same operations and rules (zero fill before the start, NaN for NaN, hold at the end);
+    returns y_rL, y_rR, z_rL, z_rR [m] and their slopes [m/m] (as values, not stores into the
+    arena: 2.5x faster)."""
     inv_ds = 1.0 / ds
     x = (s - s0) * inv_ds
     if not x >= 0.0:  # before the start, or NaN
         f = x if x != x else 0.0
         return f, f, f, f, f, f, f, f
     if x >= nn - 1:  # hold the last value beyond the end
-        j = nn - 1
+        j = nn - 1 - j0
         return irr[pi, j, 0], irr[pi, j, 1], irr[pi, j, 2], irr[pi, j, 3], 0.0, 0.0, 0.0, 0.0
-    i = int(x)
-    h01, h10, h11, d01, d10, d11 = hermite_basis(x - i, ds, inv_ds)
+    node = int(x)
+    h01, h10, h11, d01, d10, d11 = hermite_basis(x - node, ds, inv_ds)
+    i = node - j0
     y0, y1 = (
         (irr[pi, i, 0], irr[pi, i, 1], irr[pi, i, 2], irr[pi, i, 3]),
         (irr[pi, i + 1, 0], irr[pi, i + 1, 1], irr[pi, i + 1, 2], irr[pi, i + 1, 3]),
@@ -332,14 +335,14 @@ def batch_inputs(a, lane0, irr, wind_along, wind_vert, aero_tab, spec):
     literally(spec)
     for v in range(W):
         nn = int(a[ix(L_IRR_N, v)])
-        pi = int(a[ix(L_IRR_IDX, v)])
+        j0 = int(a[ix(L_IRR_IDX, v)])  # the first node of the lane's window
         s0, ds = a[ix(L_IRR_S0, v)], a[ix(L_IRR_DS, v)]
         s_car = a[ix(L_SCAR0, v)] + a[ix(R_CC + CC_V, v)] * (a[ix(L_T, v)] - a[ix(L_T0, v)])
         lc, lw = a[ix(R_P + prm.P_LC, v)], a[ix(R_P + prm.P_LW, v)]
         for iw in range(4):
             s_i = 1.0 - 2.0 * (iw // 2)  # dofs.WHEELSET_BOGIE_SIGN
             s_j = 1.0 - 2.0 * (iw % 2)  # dofs.WHEELSET_AXLE_SIGN
-            rail = _rails(irr, pi, nn, s0, ds, s_car + s_i * lc + s_j * lw)
+            rail = _rails(irr, lane0 + v, j0, nn, s0, ds, s_car + s_i * lc + s_j * lw)
             r = R_RAIL + N_RAIL * iw
             for c in range(N_RAIL):
                 a[ix(r + c, v)] = rail[c]
@@ -942,6 +945,10 @@ def _fill_call_constants(arena, speed, kappa, cant, theta_w):
 # ---------------------------------------------------------------------------------------------
 # The Python face
 # ---------------------------------------------------------------------------------------------
+#: Nodes a lane's rail window holds at least (64 KB): a window is refilled when a call leaves it.
+RAIL_WINDOW_NODES = 1024
+
+
 def aligned_empty(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
     """An uninitialised float64 C array whose data start on an ``align``-byte boundary (a cache
     line). numpy aligns to 16 bytes only: an arena at 48 bytes past a line splits every other
@@ -1017,10 +1024,10 @@ class BatchSimulator:
         self.threads = max(1, min(threads if threads is not None else n_cpu, self.n_blocks))
         self._arena = aligned_empty((self.n_blocks, N_ROWS * W))
         self._arena[:] = 0.0
-        self._irr_keys: list[tuple] = []
         self._wind_keys: list[tuple] = []
-        self._irr: np.ndarray | None = None
-        self._slots: dict[int, tuple[int, object]] = {}
+        self._irr: np.ndarray | None = None  # rail windows, (n_lanes, M, 8)
+        self._win_src: list[object] = []  # per lane: the profile (its values array) in its window
+        self._win: list[tuple[int, int]] = []  # per lane: first node, node count of its window
         self.specialise = bool(specialise)
         self.record_wheel: np.ndarray | None = None
         self._records: tuple[np.ndarray, ...] = ()
@@ -1050,8 +1057,8 @@ class BatchSimulator:
 
     def replace_sims(self, sims: Sequence[Simulator]) -> None:
         """Step these simulators from now on (a vector env's reset makes a new ``Simulator``):
-        as many blocks as before, the same ``dt_s`` and aerodynamic table. The packed rail
-        profiles that are still in use are kept, so only new profiles are copied."""
+        as many blocks as before, the same ``dt_s`` and aerodynamic table. A lane keeps its
+        rail window while its profile is the same object, so only new profiles are copied."""
         sims = list(sims)
         if not sims or -(-len(sims) // W) != self.n_blocks:
             raise ParameterError(
@@ -1068,14 +1075,9 @@ class BatchSimulator:
         return self.sims[lane if lane < len(self.sims) else 0]  # padding lanes copy lane 0
 
     def _pack_inputs(self) -> None:
-        """Irregularities (one node-major copy per distinct profile object) and wind records of
-        every lane, each repacked only when a simulator's own changed (an env sets a new wind
-        record every step but a new profile only at reset)."""
+        """The wind records of every lane, repacked only when a simulator's own changed (an env
+        sets a new wind record every step)."""
         n_lanes = self.n_blocks * W
-        irr_keys = [(s.irregularities, s._irr[2]) for s in self.sims]
-        if not _same_keys(irr_keys, self._irr_keys):
-            self._irr_keys = irr_keys
-            self._pack_profiles()
         wind_keys = [
             (w, w.along_ms, w.vertical_ms, w.t0_s, w.dt_s, w.angle_deg) for w in (s.wind for s in self.sims)
         ]
@@ -1088,27 +1090,39 @@ class BatchSimulator:
                 self._wind_along[j, : w.along_ms.shape[0]] = w.along_ms
                 self._wind_vert[j, : w.vertical_ms.shape[0]] = w.vertical_ms
 
-    def _pack_profiles(self) -> None:
-        """Node-major copies of the lanes' rail profiles (values then slopes per node), one slot
-        per distinct profile object (shared by simulators: stored once); the slots of profiles
-        still in use are kept, new ones take free slots (all are repacked when they do not fit)."""
-        lanes = [self._lane_sim(j) for j in range(self.n_blocks * W)]
-        need = {id(s.irregularities): s for s in lanes}
-        m = max(s._irr[2].shape[1] for s in need.values())
-        keep = {k: v for k, v in self._slots.items() if k in need}
-        if self._irr is None or m > self._irr.shape[1] or len(need) > self._irr.shape[0]:
-            self._irr = np.zeros((len(need), m, 2 * 4))
-            keep = {}
-        used = {slot for slot, _ in keep.values()}
-        free = (i for i in range(self._irr.shape[0]) if i not in used)
-        for k, sim in need.items():
-            if k not in keep:
-                _, _, val, slope = sim._irr
-                slot, n = next(free), val.shape[1]
-                self._irr[slot, :n, :4], self._irr[slot, :n, 4:] = val.T, slope.T
-                keep[k] = (slot, sim.irregularities)  # holding the profile keeps its id unique
-        self._slots = keep
-        self._profile_of = [keep[id(s.irregularities)][0] for s in lanes]
+    def _pack_rails(self, n_steps: int, speed: np.ndarray) -> None:
+        """Each lane's window of its rail profile (row j of ``_irr``: node-major, four values
+        then four slopes per node), holding every node its wheelsets reach in this call: from
+        the car's arc length now less the half bogie and wheelbase to where it is after
+        ``n_steps`` steps at its speed plus them, two nodes' margin either side. A window is
+        refilled only when the call leaves it (or the lane's profile changed), with at least
+        :data:`RAIL_WINDOW_NODES` nodes ahead. The lookups read the same values (the same
+        bits) from a few MB instead of a whole profile per lane (3.9 MB each: 236 MB for 64
+        lanes, the rows of one evaluation on as many 2 MB pages as lanes)."""
+        n_lanes = self.n_blocks * W
+        need = []
+        for j in range(n_lanes):
+            sim = self._lane_sim(j)
+            s0, ds, val, _ = sim._irr
+            nn = val.shape[1]
+            reach = float(sim._p[prm.P_LC] + sim._p[prm.P_LW])
+            lo = (sim.s_m - reach - s0) / ds
+            hi = (sim.s_m + float(speed[j]) * n_steps * self.dt_s + reach - s0) / ds
+            j0 = min(max(math.floor(lo) - 2, 0), nn - 1)
+            need.append((j0, max(min(math.floor(hi) + 4, nn), j0 + 1), nn))
+        width = max(n1 - n0 for n0, n1, _ in need)
+        if self._irr is None or self._irr.shape[1] < width:
+            self._irr = np.zeros((n_lanes, max(width, RAIL_WINDOW_NODES), 8))
+            self._win_src, self._win = [None] * n_lanes, [(0, 0)] * n_lanes
+        cap = self._irr.shape[1]
+        for j, (n0, n1, nn) in enumerate(need):
+            _, _, val, slope = self._lane_sim(j)._irr
+            w0, wn = self._win[j]
+            if self._win_src[j] is val and w0 <= n0 and n1 <= w0 + wn:
+                continue
+            m = min(nn - n0, cap)
+            self._irr[j, :m, :4], self._irr[j, :m, 4:] = val[:, n0 : n0 + m].T, slope[:, n0 : n0 + m].T
+            self._win_src[j], self._win[j] = val, (n0, m)
 
     def _pack_lanes(self) -> np.ndarray:
         """State, parameters, events and per-lane inputs into the arena; returns theta_w."""
@@ -1130,7 +1144,7 @@ class BatchSimulator:
                 s0,
                 ds,
                 val.shape[1],
-                self._profile_of[j],
+                self._win[j][0],
                 w.t0_s,
                 w.dt_s,
                 w.along_ms.shape[0],
@@ -1175,6 +1189,7 @@ class BatchSimulator:
             )
         n_steps, record_every = int(n_steps), int(record_every)
         self._pack_inputs()
+        self._pack_rails(n_steps, speed)
         theta = self._pack_lanes()
         _fill_call_constants(self._arena, speed, kappa, cant, theta)
         rows = n_steps // record_every + 1
