@@ -1253,17 +1253,23 @@ class BatchSimulator:
         x_lanes = out_x.reshape(nb, out_x.shape[1], dofs.N_STATE, W)
         wheel_lanes = out_wheel.reshape(nb, n_rec, N_WHEEL_ROWS, 8, W)
         aero_lanes = out_aero.reshape(nb, n_rec, N_AERO, W)
+        # one copy of the arena with each lane's rows contiguous (lane-strided reads cost
+        # more than the copy), and each record length's time offsets once: the simulators
+        # share dt_s, so (arange * record_every) * dt_s is the expression of every lane
+        by_lane = self._arena.reshape(nb, N_ROWS, W).transpose(0, 2, 1).reshape(nb * W, N_ROWS)
+        offsets: dict[int, np.ndarray] = {}
         for j, sim in enumerate(self.sims):
-            a = self._arena[j // W].reshape(N_ROWS, W)
-            v = j % W
-            st, r, k = int(a[L_STATUS, v]), int(nrec[j]), int(steps[j])
+            a = by_lane[j]
+            st, r, k = int(a[L_STATUS]), int(nrec[j]), int(steps[j])
             t0 = sim.t_s
-            sim.x[:] = a[R_XS : R_XS + dofs.N_STATE, v]
-            sim.events[:] = a[R_EV : R_EV + N_EVENTS, v]
+            sim.x[:] = a[R_XS : R_XS + dofs.N_STATE]
+            sim.events[:] = a[R_EV : R_EV + N_EVENTS]
             sim.t_s += k * sim.dt_s
             sim.s_m += k * sim.dt_s * float(speed[j])
-            t = t0 + np.arange(r) * record_every * sim.dt_s
-            blk = j // W
+            if r not in offsets:
+                offsets[r] = np.arange(r) * record_every * self.dt_s
+            t = t0 + offsets[r]
+            blk, v = j // W, j % W
             x_rec = x_lanes[blk, :r, :, v] if record_state else sim.x[None, :].copy()
             status_t = float(sim.events[EV_STATUS_T]) if st != STATUS_OK else math.nan
             wheel, aero = wheel_lanes[blk, :r, :, :, v], aero_lanes[blk, :r, :, v]
