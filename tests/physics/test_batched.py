@@ -249,12 +249,13 @@ def test_rail_windows_across_calls_and_past_the_profile_end():
     starts = set()
     for _ in range(12):
         chunks = bs.advance(250, speeds, KAPPA, CANT, record_every=5)
-        starts.add(bs._win[0][0])
+        starts.add(bs._win[0][1])
         for cb, sb, ss, v in zip(chunks, batch, scalar, speeds, strict=True):
             _assert_same(cb, ss.advance(250, v, KAPPA, CANT, record_every=5), sb, ss)
-    assert len(starts) > 1, "lane 0 never left its window"  # ds-dependent: see RAIL_WINDOW_NODES
+    # lane 0 ran over more nodes than a window holds, so it must have been refilled
+    assert (batch[0].s_m - batch[0]._irr[0]) / batch[0]._irr[1] > RAIL_WINDOW_NODES
+    assert len(starts) > 1, "lane 0 never left its window"
     assert all(s.s_m > 30.0 for s in batch[2:])  # past the short profile's end
-    assert RAIL_WINDOW_NODES >= 2
 
 
 def test_two_blocks_on_two_threads_bit_identical():
@@ -286,7 +287,7 @@ def test_replace_sims_packs_only_the_new_profile():
     bs.replace_sims(batch)
     for cb, sb, ss in zip(bs.advance(200, 30.0, KAPPA, CANT), batch, scalar, strict=True):
         _assert_same(cb, ss.advance(200, 30.0, KAPPA, CANT), sb, ss)
-    assert bs._win[0] == win0 and bs._win_src[1] is batch[1]._irr[2]
+    assert bs._win[0] == win0 and bs._win[1][0] is batch[1]._irr[2]
     with pytest.raises(ParameterError, match="sims has 0 simulators"):
         bs.replace_sims([])
 

@@ -1026,8 +1026,8 @@ class BatchSimulator:
         self._arena[:] = 0.0
         self._wind_keys: list[tuple] = []
         self._irr: np.ndarray | None = None  # rail windows, (n_lanes, M, 8)
-        self._win_src: list[object] = []  # per lane: the profile (its values array) in its window
-        self._win: list[tuple[int, int]] = []  # per lane: first node, node count of its window
+        # per lane: the profile in its rail window (its values array), first node, node count
+        self._win: list[tuple[object, int, int]] = []
         self.specialise = bool(specialise)
         self.record_wheel: np.ndarray | None = None
         self._records: tuple[np.ndarray, ...] = ()
@@ -1103,26 +1103,25 @@ class BatchSimulator:
         need = []
         for j in range(n_lanes):
             sim = self._lane_sim(j)
-            s0, ds, val, _ = sim._irr
+            s0, ds, val, slope = sim._irr
             nn = val.shape[1]
             reach = float(sim._p[prm.P_LC] + sim._p[prm.P_LW])
             lo = (sim.s_m - reach - s0) / ds
             hi = (sim.s_m + float(speed[j]) * n_steps * self.dt_s + reach - s0) / ds
             j0 = min(max(math.floor(lo) - 2, 0), nn - 1)
-            need.append((j0, max(min(math.floor(hi) + 4, nn), j0 + 1), nn))
-        width = max(n1 - n0 for n0, n1, _ in need)
+            need.append((val, slope, j0, max(min(math.floor(hi) + 4, nn), j0 + 1)))
+        width = max(n1 - n0 for _, _, n0, n1 in need)
         if self._irr is None or self._irr.shape[1] < width:
             self._irr = np.zeros((n_lanes, max(width, RAIL_WINDOW_NODES), 8))
-            self._win_src, self._win = [None] * n_lanes, [(0, 0)] * n_lanes
+            self._win = [(None, 0, 0)] * n_lanes
         cap = self._irr.shape[1]
-        for j, (n0, n1, nn) in enumerate(need):
-            _, _, val, slope = self._lane_sim(j)._irr
-            w0, wn = self._win[j]
-            if self._win_src[j] is val and w0 <= n0 and n1 <= w0 + wn:
+        for j, (val, slope, n0, n1) in enumerate(need):
+            src, w0, wn = self._win[j]
+            if src is val and w0 <= n0 and n1 <= w0 + wn:
                 continue
-            m = min(nn - n0, cap)
+            m = min(val.shape[1] - n0, cap)
             self._irr[j, :m, :4], self._irr[j, :m, 4:] = val[:, n0 : n0 + m].T, slope[:, n0 : n0 + m].T
-            self._win_src[j], self._win[j] = val, (n0, m)
+            self._win[j] = (val, n0, m)
 
     def _pack_lanes(self) -> np.ndarray:
         """State, parameters, events and per-lane inputs into the arena; returns theta_w."""
@@ -1144,7 +1143,7 @@ class BatchSimulator:
                 s0,
                 ds,
                 val.shape[1],
-                self._win[j][0],
+                self._win[j][1],
                 w.t0_s,
                 w.dt_s,
                 w.along_ms.shape[0],
