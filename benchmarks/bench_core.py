@@ -378,10 +378,10 @@ for line in sys.stdin:
 
 
 class OtherRun:
-    """The scalar kernel (``lanes`` 0) or the batched kernel of another source tree (``src`` of
-    an older commit, or of a variant) in a child process (with extra environment variables
-    ``env``, such as ``NUMBA_CPU_FEATURES``) that runs a chunk when told, so it interleaves with
-    this process's figures. Its clocks are read in the child.
+    """The scalar or the batched kernel of another source tree (``src`` of an older commit, or of
+    a variant; :meth:`build` says which, and how many lanes) in a child process (with extra
+    environment variables ``env``, such as ``NUMBA_CPU_FEATURES``) that runs a chunk when told,
+    so it interleaves with this process's figures. Its clocks are read in the child.
 
     The process starts here and builds its run when :meth:`build` gives it the lane count, so
     that all children can be started before this process allocates any batch: a fork after the

@@ -12,10 +12,11 @@ P_S = 16203.0
 DT = 5e-4
 
 
-def _record(n: int, seed: int, lift_fraction: float) -> tuple[np.ndarray, np.ndarray]:
-    """Random wheel loads around P_s with some wheels lifted (P = 0) and flange-like Q."""
+def _record(n: int, seed: int, lift_fraction: float, spread: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+    """Random wheel loads around P_s (relative standard deviation ``spread``, negative loads
+    clipped to 0) with some wheels lifted (P = 0) and flange-like Q."""
     rng = np.random.default_rng(seed)
-    P = P_S * (1.0 + 0.6 * rng.standard_normal((n, 8)))
+    P = P_S * (1.0 + spread * rng.standard_normal((n, 8)))
     P[rng.random((n, 8)) < lift_fraction] = 0.0
     P = np.maximum(P, 0.0)
     Q = 8000.0 * rng.standard_normal((n, 8))
@@ -68,24 +69,31 @@ def test_window_length_and_reset():
     assert np.isnan(stream.update_pq(P[:1], Q[:1])[I_QP_MA])
 
 
-def test_block_streams_equal_single_streams_bit_for_bit():
+@pytest.mark.parametrize("w_lanes", [6, 16, 40])
+def test_block_streams_equal_single_streams_bit_for_bit(w_lanes):
     # a vector env feeds many streams from the batched kernel's block-major record
     # (n, rows, 8, W) at once: each stream must end in the same state with the same maxima as
-    # its own IndexStream.update on its lane, over two calls (the window spans them), with
-    # lanes of different lengths (a vehicle that stopped early) and lifted wheels
+    # its own IndexStream.update on its lane, over three calls (the window spans them; 301 rows
+    # are three laps of the 100-sample ring and a bit, so the write positions differ by lane
+    # after the first call), with lanes of different lengths (a vehicle that stopped early, one
+    # of a single row: no sample after the first; one whose window fills at its last sample),
+    # lifted wheels (none in two lanes, whose offload maxima are then not 1) and NaN forces. 16 lanes is the
+    # kernel's block (W) read in place; 6 and 40 go through the copy to blocks of W.
     from railwind.criteria.streaming import update_streams
     from railwind.physics.equations import N_WHEEL_ROWS, W_P, W_Q
 
-    n, w_lanes = 301, 6
-    lanes = np.array([0, 2, 3, 5])
-    n_rows = np.array([301, 301, 40, 301])
+    n = 301
+    lanes = np.array([0, 2, 3, 4, w_lanes - 1])
+    n_rows = np.array([301, 301, 40, 1, 101])  # 101: the window fills at the last sample
     single = [IndexStream(P_S * (1 + 0.1 * j), DT) for j in range(len(lanes))]
     many = [IndexStream(P_S * (1 + 0.1 * j), DT) for j in range(len(lanes))]
-    for call in range(2):
+    for call in range(3):
         rec = np.zeros((n, N_WHEEL_ROWS, 8, w_lanes))
         for v in range(w_lanes):
-            P, Q = _record(n, 10 * call + v, 0.2)
+            calm = v in (0, w_lanes - 1)
+            P, Q = _record(n, 10 * call + v, 0.0 if calm else 0.2, 0.2 if calm else 0.6)
             rec[:, W_P, :, v], rec[:, W_Q, :, v] = P, Q
+        rec[7 + call, W_Q, 1, 2] = np.nan  # a NaN force: not a valid Q/P sample
         update_streams(many, rec, lanes, n_rows, first=1)
         for j, v in enumerate(lanes):
             want = single[j].update(rec[: n_rows[j], :, :, v], 1)
@@ -93,4 +101,26 @@ def test_block_streams_equal_single_streams_bit_for_bit():
             assert np.array_equal(many[j].ring, single[j].ring)
             assert np.array_equal(many[j].ring_valid, single[j].ring_valid)
             assert np.array_equal(many[j].state, single[j].state)
-    assert np.isfinite(many[0].out[I_QP_MA]) and many[0].out[I_LIFTED] == 1.0
+    assert np.isfinite(many[0].out[I_QP_MA]) and many[0].out[I_LIFTED] == 0.0 and many[1].out[I_LIFTED] == 1.0
+
+
+def test_block_stream_kernel_uses_packed_vector_instructions():
+    # issue 11: the lane loops of the block stream kernel must compile to packed (ymm/zmm)
+    # arithmetic, not only be faster. A fresh compile (the cached one has no assembly to show)
+    # with the kernel's own options; LLVM fully unrolled the 16-lane loops of short bodies and
+    # left them scalar until the wheel loops moved inside the lane loop.
+    import re
+
+    from numba import njit
+
+    from railwind.criteria import streaming
+    from railwind.physics.batched import JIT_BATCH, W
+    from railwind.physics.equations import N_WHEEL_ROWS
+
+    fresh = njit(**dict(JIT_BATCH, cache=False))(streaming.chunk_indices_lanes.py_func)
+    w = 4
+    st = np.zeros(streaming._S_ROWS * W)
+    fresh(np.zeros((3, N_WHEEL_ROWS, 8, W)), 1, 0, 1, np.ones(8), 0.05, w, 2, st, np.zeros(2 * w * 16 * W))
+    asm = next(iter(fresh.inspect_asm().values()))
+    packed_div = len(re.findall(r"\bvdivpd\s[^\n]*%[yz]mm", asm))
+    assert packed_div >= 3, packed_div  # Q/P, offload, moving average, overturn: all packed

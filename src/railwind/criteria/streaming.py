@@ -30,6 +30,7 @@ from numba import njit
 
 from railwind.criteria.indices import MIN_LOAD_FRACTION, WHEEL_SIGN
 from railwind.criteria.windows import JNR_WINDOW_S, samples_needed, window_samples
+from railwind.physics.batched import JIT_BATCH, W, _prefer_wide_vectors
 from railwind.physics.equations import W_P, W_Q
 
 __all__ = [
@@ -157,109 +158,174 @@ def chunk_indices(
     out[I_N] = n
 
 
-@njit(cache=True, error_model="numpy", nogil=True)  # a vector env runs one call per block per thread
-def chunk_indices_lanes(
-    wheel, first, lanes, n_rows, rp, rq, P_s, sign, min_frac, rings, rings_valid, states, need, outs
-):  # pragma: no cover
-    """:func:`chunk_indices` of several vehicles whose records are the lanes of one block-major
-    record, sample by sample across the vehicles (the record is read in memory order; a
-    vehicle's lane view of it spreads each sample over many cache lines).
+# Rows (of W lanes each) of the per-lane state of chunk_indices_lanes: fed samples (+ first),
+# static load, ring write position, samples seen, the step maxima, the lift flag, the window
+# sums and counts per wheel.
+_S_NROWS, _S_PS, _S_POS, _S_SEEN, _S_MA, _S_QP, _S_OFF, _S_D, _S_LIFT = range(9)
+_S_SUM = 9
+_S_CNT = _S_SUM + 8
+_S_ROWS = _S_CNT + 8
 
-    ``wheel`` (n, rows, 8, W) holds the samples of lane ``lanes[j]`` of vehicle j at
-    ``wheel[:n_rows[j], :, :, lanes[j]]`` (``BatchSimulator``'s record); ``P_s`` (m,), ``rings`` and
-    ``rings_valid`` (m, w, 8), ``states`` (m, 2) and ``outs`` (m, N_OUT) are the per-vehicle
-    arguments of :func:`chunk_indices`. Per vehicle the same operations in the same order as
-    :func:`chunk_indices` (the same bits); the windows must be of one length w."""
-    m = lanes.shape[0]
-    w = rings.shape[1]
+
+@njit(**JIT_BATCH)  # nogil: a vector env runs one call per block per thread
+def chunk_indices_lanes(wheel, first, rp, rq, sign, min_frac, w, need, st, ring):  # pragma: no cover
+    """:func:`chunk_indices` of the vehicles in the W lanes of one block-major record, all lanes
+    in one pass with the lanes innermost, so that LLVM vectorises across them: branch-free
+    selects, and every per-lane quantity a row of W values at a constant offset in one of two
+    flat arrays (``st``: the state rows ``_S_*``; ``ring``: per ring position 8 rows of Q/P and
+    8 of their validity, then a scratch copy of it all), so that the lane loops need no alias
+    checks within an array. A lane's ring is rotated to start at its write position for the
+    call, so that every lane writes the same ring position at a sample.
+
+    ``wheel`` (n, rows, 8, W) holds lane v's samples at ``wheel[:n_v, :, :, v]``
+    (``BatchSimulator``'s record), n_v = ``st[_S_NROWS, v]``; n_v <= ``first`` leaves lane v
+    as it is. Per lane the same operations in the same order as :func:`chunk_indices` (the same
+    bits): an update it skips is a kept value here, never an added or subtracted 0.0."""
+    _prefer_wide_vectors()
+    n = wheel.shape[0]
+    row = 16 * W  # one ring position: 8 Q/P rows, then 8 validity rows
+    tmp0 = w * row  # the scratch copy
     nan = math.nan
-    best = np.full((m, 4), nan)  # MA Q/P, Q/P, offload, |D|
-    lifted = np.zeros(m)
-    sums = np.zeros((m, 8))
-    cnts = np.zeros((m, 8))
-    for j in range(m):
+    inf = math.inf
+    # per lane: the window sums in the ring's physical order (as chunk_indices), then rotate
+    for v in range(W):
+        start = int(st[_S_POS * W + v])
         for r in range(w):
             for k in range(8):
-                if rings_valid[j, r, k] != 0.0:
-                    sums[j, k] += rings[j, r, k]
-                    cnts[j, k] += 1.0
-    for i in range(first, wheel.shape[0]):
-        for j in range(m):
-            if i >= n_rows[j]:
-                continue
-            v = lanes[j]
-            thr = min_frac * P_s[j]
-            pos = states[j, 1]
+                if ring[r * row + (8 + k) * W + v] != 0.0:
+                    st[(_S_SUM + k) * W + v] += ring[r * row + k * W + v]
+                    st[(_S_CNT + k) * W + v] += 1.0
+        src = start
+        for r in range(w):
+            for k in range(16):
+                ring[tmp0 + r * row + k * W + v] = ring[src * row + k * W + v]
+            src = src + 1 if src + 1 < w else 0
+        for r in range(w):
+            for k in range(16):
+                ring[r * row + k * W + v] = ring[tmp0 + r * row + k * W + v]
+        st[_S_MA * W + v] = nan
+        st[_S_QP * W + v] = nan
+        st[_S_OFF * W + v] = nan
+        st[_S_D * W + v] = nan
+        st[_S_LIFT * W + v] = 0.0
+    fw = float(w)
+    # Samples in laps of the ring. Every index inside a lane loop is a constant row offset plus
+    # the lane, in a 1-d view made outside it (the sample's ring position, its wheel rows): a
+    # computed index would carry numba's negative-index wraparound, a select that leaves the
+    # address non-affine, and the loop scalar.
+    i0 = first
+    while i0 < n:
+        for pos in range(min(w, n - i0)):
+            i = i0 + pos
+            fi = float(i)
+            rg = ring[pos * row : (pos + 1) * row]
             for k in range(8):
-                p = wheel[i, rp, k, v]
-                qd = -sign[k] * wheel[i, rq, k, v]
-                if qd < 0.0:
-                    qd = 0.0
-                valid = p >= thr and math.isfinite(qd)
-                if not p >= thr:
-                    lifted[j] = 1.0
-                qp = qd / p if valid else nan
-                if rings_valid[j, pos, k] != 0.0:
-                    sums[j, k] -= rings[j, pos, k]
-                    cnts[j, k] -= 1.0
-                if valid:
-                    rings[j, pos, k] = qp
-                    rings_valid[j, pos, k] = 1.0
-                    sums[j, k] += qp
-                    cnts[j, k] += 1.0
-                    if not qp <= best[j, 1]:
-                        best[j, 1] = qp
-                else:
-                    rings[j, pos, k] = 0.0
-                    rings_valid[j, pos, k] = 0.0
-                off = (P_s[j] - p) / P_s[j]
-                if not off <= best[j, 2] and off == off:
-                    best[j, 2] = off
-            states[j, 0] += 1
-            states[j, 1] = pos + 1 if pos + 1 < w else 0
-            if states[j, 0] >= w:
+                sk = -sign[k]
+                pk = wheel[i, rp, k]
+                qk = wheel[i, rq, k]
+                for v in range(W):
+                    act = fi < st[_S_NROWS * W + v]
+                    p = pk[v]
+                    qd = sk * qk[v]
+                    qd = 0.0 if qd < 0.0 else qd
+                    ps = st[_S_PS * W + v]
+                    ok = p >= min_frac * ps
+                    valid = ok & (abs(qd) < inf)
+                    lift = st[_S_LIFT * W + v]
+                    st[_S_LIFT * W + v] = 1.0 if act & (not ok) else lift
+                    ratio = qd / p
+                    qp = ratio if valid else nan
+                    old = rg[k * W + v]
+                    old_valid = rg[(8 + k) * W + v]
+                    drop = act & (old_valid != 0.0)
+                    add = act & valid
+                    s0 = st[(_S_SUM + k) * W + v]
+                    s1 = s0 - old if drop else s0
+                    st[(_S_SUM + k) * W + v] = s1 + qp if add else s1
+                    c0 = st[(_S_CNT + k) * W + v]
+                    c1 = c0 - 1.0 if drop else c0
+                    st[(_S_CNT + k) * W + v] = c1 + 1.0 if add else c1
+                    rg[k * W + v] = (qp if valid else 0.0) if act else old
+                    rg[(8 + k) * W + v] = (1.0 if valid else 0.0) if act else old_valid
+                    bq = st[_S_QP * W + v]
+                    st[_S_QP * W + v] = qp if add & (not qp <= bq) else bq
+                    off = (ps - p) / ps
+                    bo = st[_S_OFF * W + v]
+                    st[_S_OFF * W + v] = off if act & (not off <= bo) & (off == off) else bo
+            # one lane loop for the rest of the sample, the wheels unrolled inside it: a lane loop
+            # around a short body is unrolled whole by LLVM and then left scalar (numba runs no
+            # SLP vectoriser)
+            pl_rows = wheel[i, rp]
+            for v in range(W):
+                act = fi < st[_S_NROWS * W + v]
+                seen = st[_S_SEEN * W + v] + 1.0 if act else st[_S_SEEN * W + v]
+                st[_S_SEEN * W + v] = seen
+                bm = st[_S_MA * W + v]
                 for k in range(8):
-                    if cnts[j, k] >= need:
-                        ma = sums[j, k] / cnts[j, k]
-                        if not ma <= best[j, 0]:
-                            best[j, 0] = ma
-            for q in range(4):
-                pl = wheel[i, rp, 2 * q, v]
-                pr = wheel[i, rp, 2 * q + 1, v]
-                tot = pl + pr
-                if tot > 0.0:
+                    c = st[(_S_CNT + k) * W + v]
+                    ma = st[(_S_SUM + k) * W + v] / c
+                    bm = ma if act & (seen >= fw) & (c >= need) & (not ma <= bm) else bm
+                st[_S_MA * W + v] = bm
+                bd = st[_S_D * W + v]
+                for q in range(4):
+                    pl = pl_rows[2 * q, v]
+                    pr = pl_rows[2 * q + 1, v]
+                    tot = pl + pr
                     d = abs(pl - pr) / tot
-                    if not d <= best[j, 3]:
-                        best[j, 3] = d
-    for j in range(m):
-        outs[j, I_QP_MA] = best[j, 0]
-        outs[j, I_QP_INST] = best[j, 1]
-        outs[j, I_OFFLOAD] = best[j, 2]
-        outs[j, I_OVERTURN] = best[j, 3]
-        outs[j, I_LIFTED] = lifted[j]
-        outs[j, I_N] = n_rows[j] - first
+                    bd = d if act & (tot > 0.0) & (not d <= bd) else bd
+                st[_S_D * W + v] = bd
+        i0 += w
+    # rotate back: the ring's first position goes to the lane's start position
+    for v in range(W):
+        dst = int(st[_S_POS * W + v])
+        for r in range(w):
+            for k in range(16):
+                ring[tmp0 + dst * row + k * W + v] = ring[r * row + k * W + v]
+            dst = dst + 1 if dst + 1 < w else 0
+        for r in range(w):
+            for k in range(16):
+                ring[r * row + k * W + v] = ring[tmp0 + r * row + k * W + v]
 
 
 def update_streams(
     streams: list[IndexStream], wheel: np.ndarray, lanes: np.ndarray, n_rows: np.ndarray, first: int = 0
 ) -> None:
     """:meth:`IndexStream.update` of each stream on the first ``n_rows[j]`` samples of its lane
-    ``lanes[j]`` of a block-major record ``wheel`` (n, rows, 8, W) (:func:`chunk_indices_lanes`,
+    ``lanes[j]`` of a block-major record ``wheel`` (n, rows, 8, L) (:func:`chunk_indices_lanes`,
     the same bits); each stream's ``out`` then holds its step maxima. The streams must share
-    the window length."""
+    the window length; a lane feeds at most one stream. A record of L != W lanes
+    (:data:`railwind.physics.batched.W`) is copied to blocks of W first."""
     w = streams[0].window
     if any(s.window != w or s.need != streams[0].need for s in streams):
         raise ValueError("update_streams: the streams must share one window length")
-    rings = np.stack([s.ring for s in streams])
-    valid = np.stack([s.ring_valid for s in streams])
-    states = np.stack([s.state for s in streams])
-    outs = np.empty((len(streams), N_OUT))
-    p_s = np.array([s.P_s_N for s in streams])
+    n_l = wheel.shape[3]
+    lanes = np.asarray(lanes)
+    if len(set(lanes.tolist())) != len(lanes) or lanes.min() < 0 or lanes.max() >= n_l:
+        raise ValueError(f"update_streams: lanes {lanes.tolist()} must be distinct lanes of 0..{n_l - 1}")
+    if n_l != W or wheel.dtype != np.float64 or not wheel.flags.c_contiguous:
+        for b0 in range(0, n_l, W):
+            mine = (lanes >= b0) & (lanes < b0 + W)
+            if mine.any():
+                block = np.zeros((wheel.shape[0], wheel.shape[1], 8, W))
+                block[..., : min(W, n_l - b0)] = wheel[..., b0 : b0 + W]
+                mine_streams = [s for s, m in zip(streams, mine, strict=True) if m]
+                update_streams(mine_streams, block, lanes[mine] - b0, n_rows[mine], first)
+        return
+    st = np.zeros((_S_ROWS, W))
+    ring = np.zeros((2, w, 2, 8, W))  # per position Q/P and validity rows; a scratch copy
+    st[_S_PS] = 1.0  # lanes not fed: a unit load (their values are not read)
+    for s, v, r in zip(streams, lanes, n_rows, strict=True):
+        st[_S_NROWS, v], st[_S_PS, v], st[_S_POS, v], st[_S_SEEN, v] = r, s.P_s_N, s.state[1], s.state[0]
+        ring[0, :, 0, :, v], ring[0, :, 1, :, v] = s.ring, s.ring_valid
     need = streams[0].need
-    args = (W_P, W_Q, p_s, _SIGN, MIN_LOAD_FRACTION, rings, valid, states, need, outs)
-    chunk_indices_lanes(wheel, first, lanes, n_rows, *args)
-    for j, s in enumerate(streams):
-        s.ring[:], s.ring_valid[:], s.state[:], s.out[:] = rings[j], valid[j], states[j], outs[j]
+    chunk_indices_lanes(wheel, first, W_P, W_Q, _SIGN, MIN_LOAD_FRACTION, w, need, st.ravel(), ring.ravel())
+    for s, v, r in zip(streams, lanes, n_rows, strict=True):
+        fed = int(r) - first
+        s.out[:] = st[_S_MA : _S_LIFT + 1, v].tolist() + [fed]  # I_QP_MA .. I_LIFTED, I_N
+        if fed <= 0:  # no sample: as chunk_indices, the state stays
+            continue
+        s.ring[:], s.ring_valid[:] = ring[0, :, 0, :, v], ring[0, :, 1, :, v]
+        s.state[0], s.state[1] = int(st[_S_SEEN, v]), (int(s.state[1]) + fed) % w
 
 
 class IndexStream:
