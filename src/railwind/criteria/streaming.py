@@ -167,27 +167,14 @@ _S_CNT = _S_SUM + 8
 _S_ROWS = _S_CNT + 8
 
 
-@njit(**JIT_BATCH)  # nogil: a vector env runs one call per block per thread
-def chunk_indices_lanes(wheel, first, rp, rq, sign, min_frac, w, need, st, ring):  # pragma: no cover
-    """:func:`chunk_indices` of the vehicles in the W lanes of one block-major record, all lanes
-    in one pass with the lanes innermost, so that LLVM vectorises across them: branch-free
-    selects, and every per-lane quantity a row of W values at a constant offset in one of two
-    flat arrays (``st``: the state rows ``_S_*``; ``ring``: per ring position 8 rows of Q/P and
-    8 of their validity, then a scratch copy of it all), so that the lane loops need no alias
-    checks within an array. A lane's ring is rotated to start at its write position for the
-    call, so that every lane writes the same ring position at a sample.
-
-    ``wheel`` (n, rows, 8, W) holds lane v's samples at ``wheel[:n_v, :, :, v]``
-    (``BatchSimulator``'s record), n_v = ``st[_S_NROWS, v]``; n_v <= ``first`` leaves lane v
-    as it is. Per lane the same operations in the same order as :func:`chunk_indices` (the same
-    bits): an update it skips is a kept value here, never an added or subtracted 0.0."""
-    _prefer_wide_vectors()
-    n = wheel.shape[0]
-    row = 16 * W  # one ring position: 8 Q/P rows, then 8 validity rows
-    tmp0 = w * row  # the scratch copy
+@njit(**JIT_BATCH)
+def _ring_in(st, ring, w):  # pragma: no cover
+    """Start of :func:`chunk_indices_lanes`: per lane the window sums in the ring's physical
+    order (as :func:`chunk_indices`), the ring rotated to start at the lane's write position,
+    the step maxima reset."""
+    row = 16 * W
+    tmp0 = w * row
     nan = math.nan
-    inf = math.inf
-    # per lane: the window sums in the ring's physical order (as chunk_indices), then rotate
     for v in range(W):
         start = int(st[_S_POS * W + v])
         for r in range(w):
@@ -208,6 +195,45 @@ def chunk_indices_lanes(wheel, first, rp, rq, sign, min_frac, w, need, st, ring)
         st[_S_OFF * W + v] = nan
         st[_S_D * W + v] = nan
         st[_S_LIFT * W + v] = 0.0
+
+
+@njit(**JIT_BATCH)
+def _ring_out(st, ring, w):  # pragma: no cover
+    """End of :func:`chunk_indices_lanes`: each lane's ring rotated back (its first position to
+    the lane's start position)."""
+    row = 16 * W
+    tmp0 = w * row
+    for v in range(W):
+        dst = int(st[_S_POS * W + v])
+        for r in range(w):
+            for k in range(16):
+                ring[tmp0 + dst * row + k * W + v] = ring[r * row + k * W + v]
+            dst = dst + 1 if dst + 1 < w else 0
+        for r in range(w):
+            for k in range(16):
+                ring[r * row + k * W + v] = ring[tmp0 + r * row + k * W + v]
+
+
+@njit(**JIT_BATCH)  # nogil: a vector env runs one call per block per thread
+def chunk_indices_lanes(wheel, first, rp, rq, sign, min_frac, w, need, st, ring):  # pragma: no cover
+    """:func:`chunk_indices` of the vehicles in the W lanes of one block-major record, all lanes
+    in one pass with the lanes innermost, so that LLVM vectorises across them: branch-free
+    selects, and every per-lane quantity a row of W values at a constant offset in one of two
+    flat arrays (``st``: the state rows ``_S_*``; ``ring``: per ring position 8 rows of Q/P and
+    8 of their validity, then a scratch copy of it all), so that the lane loops need no alias
+    checks within an array. A lane's ring is rotated to start at its write position for the
+    call, so that every lane writes the same ring position at a sample.
+
+    ``wheel`` (n, rows, 8, W) holds lane v's samples at ``wheel[:n_v, :, :, v]``
+    (``BatchSimulator``'s record), n_v = ``st[_S_NROWS, v]``; n_v <= ``first`` leaves lane v
+    as it is. Per lane the same operations in the same order as :func:`chunk_indices` (the same
+    bits): an update it skips is a kept value here, never an added or subtracted 0.0."""
+    _prefer_wide_vectors()
+    n = wheel.shape[0]
+    row = 16 * W  # one ring position: 8 Q/P rows, then 8 validity rows
+    nan = math.nan
+    inf = math.inf
+    _ring_in(st, ring, w)
     fw = float(w)
     # Samples in laps of the ring. Every index inside a lane loop is a constant row offset plus
     # the lane, in a 1-d view made outside it (the sample's ring position, its wheel rows): a
@@ -275,16 +301,7 @@ def chunk_indices_lanes(wheel, first, rp, rq, sign, min_frac, w, need, st, ring)
                     bd = d if act & (tot > 0.0) & (not d <= bd) else bd
                 st[_S_D * W + v] = bd
         i0 += w
-    # rotate back: the ring's first position goes to the lane's start position
-    for v in range(W):
-        dst = int(st[_S_POS * W + v])
-        for r in range(w):
-            for k in range(16):
-                ring[tmp0 + dst * row + k * W + v] = ring[r * row + k * W + v]
-            dst = dst + 1 if dst + 1 < w else 0
-        for r in range(w):
-            for k in range(16):
-                ring[r * row + k * W + v] = ring[tmp0 + r * row + k * W + v]
+    _ring_out(st, ring, w)
 
 
 def update_streams(
