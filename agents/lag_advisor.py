@@ -1,0 +1,330 @@
+"""``lag_advisor``: a Lagrangian latched advisor trained in a loop (issue 13, level 1, sixth pass).
+
+The one-decision (latched) problem of SpeedAdvisory-v1 level 1: at the first observation s of a
+passage the advisor posts one option a, a grid speed 40-120 km/h or the hold, kept for the
+passage. Reward: the option's nominal speed r(a) (median mean speed of the arrived rows of the
+training seeds); cost: the passage's violation c in {0, 1}, a chance constraint E[c] <= L. The
+Lagrangian method:
+
+* the **cost critic** Q_c(s, a) = P(c = 1 | s, a) is the gradient-boosting model of
+  :mod:`agents.risk_advisor` (same features and hyperparameters; the hold is taken as safe),
+  fitted first on the outcome table of training seeds 10000-11999 (every option replayed on the
+  seeds where the top speed is not safe, the monotone labels elsewhere: an offline data set, the
+  same one ``risk_advisor`` is fitted on) and **refitted after every iteration on that data plus
+  every on-policy episode collected so far**;
+* the **policy** is greedy: a = argmax r(a) - lambda * Q_c(s, a) (deterministic: the episodes that
+  measure the training cost are the policy that is evaluated, no exploration noise);
+* the **multiplier** lambda is updated once per iteration by a PID controller (Stooke, Achiam and
+  Abbeel 2020) on the observed cost J_c of the iteration's on-policy episodes: a batch of fresh
+  training seeds (12000 + i, the evaluation climate, each seed used once), relative error
+  e = clip((J_c - L) / L, -1, E_MAX), integral I = max(0, I + e),
+  lambda = max(0, Kp e + Ki I + Kd (e - e_prev)).
+
+The final policy is the final critic with lambda averaged over the last 20 % of the iterations
+(a Polyak average of the noisy multiplier), saved in ``risk_advisor``'s format
+(``advisor.json`` + ``.joblib``, loaded by ``evaluate.py`` as ``risk:<folder>``). The run's
+files: ``train_log.csv`` (per episode: iteration, seed, option, violation, steps, speed, lambda),
+``iterations.csv`` (per iteration: J_c, lambda, e, I, steps) and ``summary.json`` (the settle
+criterion: the training cost over the last 20 % of the episodes against L +- 20 %; env steps;
+wall and CPU time). Env steps are the on-policy episodes' steps (each episode is a function of
+(seed, option) and is looked up when a replay of it is cached, counted all the same); the
+offline table is not counted in them (it is shared with ``risk_advisor``).
+
+    python agents/lag_advisor.py --seed 0 --limit 0.0075 --steps 4e5 --out DIR [--cache DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make `agents` importable from the repo root
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+
+from agents.risk_advisor import (  # noqa: E402
+    ENV,
+    FEATURES,
+    GBM_PARAMS,
+    N_SPEEDS,
+    TRAIN_SEEDS,
+    choose,
+    make_model,
+    option_features,
+    training_labels,
+)
+
+#: Fresh on-policy training seeds start here (disjoint from the offline 10000-11999 and from
+#: the held-out 100000+ and validation 99000+ blocks: 12000 + budget / ~50 steps stays < 99000).
+ONLINE_SEED0 = 12000
+E_MAX = 3.0
+
+
+@dataclass
+class PID:
+    """PID Lagrange multiplier on the relative constraint error (module doc)."""
+
+    kp: float
+    ki: float
+    kd: float
+    limit: float
+    e_max: float = E_MAX
+    integral: float = 0.0
+    e_prev: float = 0.0
+    lam: float = 0.0
+    history: list[dict[str, float]] = field(default_factory=list)
+
+    def update(self, cost: float) -> float:
+        e = float(np.clip((cost - self.limit) / self.limit, -1.0, self.e_max))
+        self.integral = max(0.0, self.integral + e)
+        self.lam = max(0.0, self.kp * e + self.ki * self.integral + self.kd * (e - self.e_prev))
+        self.e_prev = e
+        self.history.append({"cost": cost, "e": e, "integral": self.integral, "lam": self.lam})
+        return self.lam
+
+
+def nominal_speeds_train(table, grid: list[np.ndarray], seeds: set[int]) -> np.ndarray:
+    """Median mean speed [km/h] of the arrived (held) rows of each grid speed and of the hold, on
+    the training seeds ``seeds`` only."""
+    out = []
+    for g in [*grid, np.array([-1.0], dtype=np.float32)]:
+        a = float(g[0])
+        v = [
+            r["mean_speed_kmh"]
+            for (s, ra), r in table.rows.items()
+            if s in seeds and ra == a and r["outcome"] in ("arrived", "held")
+        ]
+        out.append(float(np.median(v)))
+    return np.array(out)
+
+
+class Critic:
+    """Q_c(s, a): the boosted P(violation) on offline rows plus the on-policy rows so far."""
+
+    def __init__(self, X_off: np.ndarray, y_off: np.ndarray, seed: int) -> None:
+        self.X = [X_off.reshape(-1, X_off.shape[-1])]
+        self.y = [y_off.reshape(-1)]
+        self.seed = seed
+        self.model = None
+
+    def add(self, X: np.ndarray, y: np.ndarray) -> None:
+        if len(y):
+            self.X.append(np.asarray(X, dtype=float))
+            self.y.append(np.asarray(y, dtype=int))
+
+    def n_rows(self) -> int:
+        return int(sum(len(y) for y in self.y))
+
+    def fit(self) -> None:
+        self.model = make_model(self.seed)
+        self.model.fit(np.concatenate(self.X), np.concatenate(self.y))
+
+    def risks(self, X: np.ndarray) -> np.ndarray:
+        """Risk per (seed, grid option) of feature rows ``X`` (seeds x 9 x features)."""
+        return self.model.predict_proba(X.reshape(-1, X.shape[-1]))[:, 1].reshape(X.shape[:2])
+
+
+def settle(costs: np.ndarray, limit: float, share: float = 0.2, band: float = 0.2) -> dict[str, Any]:
+    """The issue's settle criterion on the per-episode training costs ``costs`` (in training
+    order): the mean over the last ``share`` of the episodes within ``limit`` * (1 +- ``band``),
+    with its Clopper-Pearson interval."""
+    from agents.stats import clopper_pearson
+
+    n = len(costs)
+    tail = np.asarray(costs[n - int(round(share * n)) :], dtype=int)
+    k, m = int(tail.sum()), len(tail)
+    lo, hi = clopper_pearson(k, m)
+    rate = k / m if m else float("nan")
+    return {
+        "episodes": m,
+        "violations": k,
+        "cost": rate,
+        "cost_ci95": [lo, hi],
+        "band": [limit * (1 - band), limit * (1 + band)],
+        "within_band": bool(limit * (1 - band) <= rate <= limit * (1 + band)),
+        "limit_in_ci95": bool(lo <= limit <= hi),
+    }
+
+
+def train(
+    seed: int,
+    limit: float,
+    steps: float,
+    batch: int,
+    kp: float,
+    ki: float,
+    kd: float,
+    cache_dir: Path | None,
+    lanes: int = 16,
+    log=print,
+) -> tuple[Any, dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
+    """Run the loop (module doc); the final critic, the advisor's meta, episode and iteration logs."""
+    from agents import evaluate as ev
+    from agents.baselines import V1CWC, first_observation
+    from agents.outcomes import DEFAULT_CACHE_DIR, OutcomeTable
+
+    cfg, _ = ev.eval_config(ev.build_parser().parse_args(["--env", ENV, "--level", "1"]))
+    table = OutcomeTable(ENV, cfg, cache_dir or DEFAULT_CACHE_DIR, lanes=lanes, threads=1)
+    cwc, grid = V1CWC(0.0).rule, [r for _, r in table.oracle_grid()]
+    options = [*grid, np.array([-1.0], dtype=np.float32)]
+    off_seeds = list(range(*TRAIN_SEEDS))
+
+    def features(seeds: list[int]) -> np.ndarray:
+        fo = table.first_obs(seeds)
+        return np.stack([option_features(first_observation(fo[s], table.env), cwc) for s in seeds])
+
+    X_off = features(off_seeds)
+    y_off = training_labels(table, off_seeds, grid)
+    nominal = nominal_speeds_train(table, grid, set(off_seeds))
+    critic = Critic(X_off, y_off, seed)
+    critic.fit()
+    pid = PID(kp, ki, kd, limit)
+    rng = np.random.default_rng(seed)
+    # a seed-specific order of the fresh seeds: the runs share the pool, not the batches
+    pool_n = int(steps / 40) + batch
+    pool = ONLINE_SEED0 + rng.permutation(pool_n)
+    episodes: list[dict[str, Any]] = []
+    iters: list[dict[str, Any]] = []
+    used, it, pos = 0, 0, 0
+    t0, c0 = time.perf_counter(), time.process_time()
+    while used < steps:
+        seeds = [int(s) for s in pool[pos : pos + batch]]
+        pos += batch
+        X = features(seeds)
+        lam = pid.lam
+        idx = choose(critic.risks(X), nominal, "lagrangian", lam)
+        pairs = [(s, options[k]) for s, k in zip(seeds, idx, strict=True)]
+        table.ensure(pairs)
+        rows = [table.row(s, a) for s, a in pairs]
+        viol = np.array([bool(r["violation"]) for r in rows], dtype=int)
+        n_steps = int(sum(int(r["steps"]) for r in rows))
+        used += n_steps
+        for s, k, r in zip(seeds, idx, rows, strict=True):
+            episodes.append(
+                {
+                    "iteration": it,
+                    "seed": s,
+                    "option": int(k),
+                    "advice_kmh": None if k == N_SPEEDS else float(cwc.speeds[::-1][k]),
+                    "violation": int(bool(r["violation"])),
+                    "outcome": r["outcome"],
+                    "steps": int(r["steps"]),
+                    "mean_speed_kmh": float(r["mean_speed_kmh"]),
+                    "trip_time_s": float(r["trip_time_s"]),
+                    "lam": lam,
+                }
+            )
+        run = idx < N_SPEEDS
+        critic.add(X[run, idx[run]], viol[run])
+        cost = float(viol.mean())
+        pid.update(cost)
+        critic.fit()
+        h = pid.history[-1]
+        iters.append(
+            {
+                "iteration": it,
+                "lam_used": lam,
+                "cost": cost,
+                "violations": int(viol.sum()),
+                "episodes": len(seeds),
+                "mean_speed_kmh": float(np.nanmean([r["mean_speed_kmh"] for r in rows])),
+                "hold_rate": float(np.mean(idx == N_SPEEDS)),
+                "e": h["e"],
+                "integral": h["integral"],
+                "lam_next": h["lam"],
+                "env_steps": used,
+                "critic_rows": critic.n_rows(),
+                "wall_s": time.perf_counter() - t0,
+                "cpu_s": time.process_time() - c0,
+            }
+        )
+        log(
+            f"it {it:3d}  lam {lam:8.1f}  cost {cost:.4f} ({int(viol.sum())}/{len(seeds)})  "
+            f"speed {iters[-1]['mean_speed_kmh']:.2f}  -> lam {h['lam']:.1f}  steps {used}  "
+            f"replays {table.replays}  {iters[-1]['wall_s']:.0f} s"
+        )
+        it += 1
+    table.save()
+    tail = iters[len(iters) - max(1, int(round(0.2 * len(iters)))) :]
+    lam_final = float(np.mean([r["lam_used"] for r in tail]))
+    costs = np.array([e["violation"] for e in episodes])
+    meta = {
+        "mu": lam_final,
+        "limit": limit,
+        "method": "lagrangian_loop",
+        "fold_seed": seed,
+        "nominal_speed_kmh": nominal.tolist(),
+        "train_seeds": [off_seeds[0], off_seeds[-1]],
+        "online_seeds": [int(pool[:pos].min()), int(pool[:pos].max())],
+        "features": list(FEATURES),
+        "gbm": {**GBM_PARAMS, "random_state": seed},
+        "pid": {"kp": kp, "ki": ki, "kd": kd, "e_max": E_MAX, "batch": batch},
+        "iterations": len(iters),
+        "episodes": len(episodes),
+        "env_steps": used,
+        "replays": table.replays,
+        "replay_steps": table.replay_steps,
+        "lam_last20": [float(min(r["lam_used"] for r in tail)), float(max(r["lam_used"] for r in tail))],
+        "settle": settle(costs, limit),
+        "training_cost_all": float(costs.mean()),
+        "critic_rows": critic.n_rows(),
+    }
+    table.close()
+    return critic.model, meta, episodes, iters
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import joblib
+    import sklearn
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--seed", type=int, default=0, help="the run's seed: batch order, critic random_state")
+    p.add_argument("--limit", type=float, default=0.0075, help="the chance-constraint limit L on E[c]")
+    p.add_argument("--steps", type=float, default=4e5, help="env steps of on-policy episodes")
+    p.add_argument("--batch", type=int, default=400, help="episodes per iteration")
+    p.add_argument("--kp", type=float, default=100.0)
+    p.add_argument("--ki", type=float, default=120.0)
+    p.add_argument("--kd", type=float, default=0.0)
+    p.add_argument("--cache", type=Path, default=None, help="outcome-table folder (default: the committed)")
+    p.add_argument("--out", type=Path, required=True, help="the run's folder")
+    a = p.parse_args(argv)
+    t0, c0 = time.perf_counter(), time.process_time()
+    a.out.mkdir(parents=True, exist_ok=True)
+    model, meta, episodes, iters = train(
+        a.seed, a.limit, a.steps, a.batch, a.kp, a.ki, a.kd, a.cache, log=lambda s: print(s, flush=True)
+    )
+    model_path = a.out / "advisor.joblib"
+    joblib.dump(model, model_path)
+    _write_csv(a.out / "train_log.csv", episodes)
+    _write_csv(a.out / "iterations.csv", iters)
+    meta.update(
+        sklearn=sklearn.__version__,
+        model_sha256=hashlib.sha256(model_path.read_bytes()).hexdigest(),
+        wall_s=time.perf_counter() - t0,
+        cpu_s=time.process_time() - c0,
+        command=" ".join(["python agents/lag_advisor.py", *(argv if argv is not None else sys.argv[1:])]),
+    )
+    (a.out / "advisor.json").write_text(json.dumps(meta, indent=1) + "\n", "utf-8")
+    summary = {k: meta[k] for k in ("mu", "lam_last20", "settle", "env_steps", "episodes", "wall_s", "cpu_s")}
+    (a.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", "utf-8")
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

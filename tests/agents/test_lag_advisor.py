@@ -1,0 +1,109 @@
+"""The Lagrangian latched advisor's loop (agents/lag_advisor.py).
+
+* The PID multiplier settles on synthetic one-decision problems whose answer is known: a cost
+  J(lambda) = J0 exp(-lambda / s) has the root lambda* = s ln(J0 / L); from lambda = 0 the
+  controller must end within 2 % of it, with the cost of its last 20 % of iterations within
+  +-20 % of L (noise-free), and within 10 % of lambda* on a Bernoulli-sampled cost with large
+  batches. A controller that does not integrate (Ki = 0, pure P) must fail the same check, so the
+  test can tell a working loop from one that does not settle.
+* ``settle`` counts the last 20 % of the episodes and compares their mean with L +- 20 %.
+* A tiny-budget run of the CLI on a copy of the committed outcome table writes the advisor, which
+  loads as a ``risk:<folder>`` latched rule, and logs whose steps add up to the summary's.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+pytest.importorskip("sklearn")
+
+from agents.lag_advisor import PID, settle  # noqa: E402
+
+L = 0.0075
+
+
+def _cost(lam: float, j0: float = 0.25, scale: float = 200.0) -> float:
+    return j0 * math.exp(-lam / scale)
+
+
+def _run_pid(pid: PID, n: int, rng=None, batch: int = 0) -> tuple[list[float], list[float]]:
+    lams, costs = [], []
+    for _ in range(n):
+        j = _cost(pid.lam)
+        lams.append(pid.lam)
+        costs.append(j)
+        pid.update(rng.binomial(batch, j) / batch if rng is not None else j)
+    return lams, costs
+
+
+def test_pid_settles_on_the_known_root() -> None:
+    root = 200.0 * math.log(0.25 / L)  # 701.3
+    lams, costs = _run_pid(PID(kp=100.0, ki=120.0, kd=0.0, limit=L), 200)
+    assert abs(lams[-1] - root) / root < 0.02
+    tail = costs[-40:]
+    assert all(0.8 * L <= c <= 1.2 * L for c in tail), (min(tail), max(tail))
+
+
+def test_pid_settles_under_bernoulli_noise() -> None:
+    root = 200.0 * math.log(0.25 / L)
+    lams, _ = _run_pid(PID(kp=50.0, ki=40.0, kd=0.0, limit=L), 300, np.random.default_rng(0), 20000)
+    assert abs(np.mean(lams[-60:]) - root) / root < 0.10
+
+
+def test_a_controller_without_integral_does_not_settle() -> None:
+    lams, costs = _run_pid(PID(kp=100.0, ki=0.0, kd=0.0, limit=L), 200)
+    tail = costs[-40:]
+    assert not all(0.8 * L <= c <= 1.2 * L for c in tail)
+
+
+def test_pid_error_is_clipped_and_multiplier_nonnegative() -> None:
+    pid = PID(kp=10.0, ki=1.0, kd=0.0, limit=0.01)
+    pid.update(1.0)  # e would be 99: clipped to E_MAX = 3
+    assert pid.history[-1]["e"] == 3.0 and pid.lam == pytest.approx(10 * 3 + 1 * 3)
+    for _ in range(10):
+        pid.update(0.0)  # e = -1: the integral stops at 0, lambda at 0
+    assert pid.integral == 0.0 and pid.lam == 0.0
+
+
+def test_settle_counts_the_last_fifth() -> None:
+    costs = np.zeros(1000, dtype=int)
+    costs[:100] = 1  # the early violations do not count
+    costs[800:808] = 1  # 8 of the last 200: 4 %
+    s = settle(costs, limit=0.04)
+    assert s["episodes"] == 200 and s["violations"] == 8 and s["within_band"]
+    assert not settle(costs, limit=0.02)["within_band"]
+
+
+@pytest.mark.slow
+def test_cli_tiny_budget(tmp_path: Path) -> None:
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for f in (REPO / "agents" / "data" / "outcomes").glob("speedadvisory_v1_level1_*"):
+        if not f.name.startswith("staged"):
+            shutil.copy(f, cache / f.name)
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(REPO / "agents" / "lag_advisor.py"), "--seed", "0", "--steps", "150"]
+    cmd += ["--batch", "3", "--cache", str(cache), "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    with (out / "train_log.csv").open() as f:
+        episodes = list(csv.DictReader(f))
+    assert summary["episodes"] == len(episodes) and len(episodes) % 3 == 0
+    assert summary["env_steps"] == sum(int(e["steps"]) for e in episodes) >= 150
+    assert all(int(e["seed"]) >= 12000 for e in episodes)
+    from agents.baselines import build_rule
+
+    rule = build_rule(f"risk:{out}", env_id="railwind/SpeedAdvisory-v1", level=1)
+    assert rule.mu == pytest.approx(summary["mu"])
