@@ -5,7 +5,9 @@
 #   heldout     seeds 100000-101999 (2,000 paired): lag_advisor_{0,1,2}, merged with the baselines of
 #               v1_level1/baselines2000 (tuned_rule, oracle, hold_always, cwc margins) and v1_bound's risk_advisors
 #   fresh300k   seeds 300000-301999 (2,000 paired, new): lag_advisor_{0,1,2}, risk_advisor, tuned_rule, oracle, hold_always
-# then criteria.py on each. Usage: bash agents/results/v1_lag/run_eval.sh [validation|heldout|fresh300k ...]
+# validation and fresh300k keep their replays in their own outcome tables (runs/cache_eval_*, copies of the
+# committed one, not committed: the committed table grows only by the held-out rows), so they can run
+# beside the held-out one. Then criteria.py on each. Usage: bash agents/results/v1_lag/run_eval.sh [validation|heldout|fresh300k ...]
 set -e
 R=agents/results/v1_lag
 A=$R/advisors
@@ -13,12 +15,16 @@ export PYTHONPATH=$PWD:$PWD/src OMP_NUM_THREADS=1
 LAG="risk:$A/lag_advisor_0 risk:$A/lag_advisor_1 risk:$A/lag_advisor_2"
 EV="python agents/evaluate.py --env railwind/SpeedAdvisory-v1 --level 1 --lanes 16 --threads 1 --json --no-plots"
 T="/usr/bin/time -f %e_s_wall_%U_s_user"
+for c in validation fresh300k; do
+  [ -d runs/cache_eval_$c ] || { mkdir -p runs/cache_eval_$c; cp agents/data/outcomes/speedadvisory_v1_level1_* runs/cache_eval_$c/; }
+done
+mkdir -p $R/heldout
 for what in "${@:-validation heldout fresh300k}"; do
   for w in $what; do
     case $w in
       validation)
         $T nice -n 10 $EV --policies $LAG risk_advisor tuned_rule oracle hold_always --episodes 1000 --base-seed 99000 \
-          --reference tuned_rule --out $R/validation > $R/validation.log 2>&1
+          --outcome-cache runs/cache_eval_validation --reference tuned_rule --out $R/validation > $R/validation.log 2>&1
         python $R/criteria.py $R/validation >> $R/validation.log ;;
       heldout)
         $T nice -n 10 $EV --policies $LAG --episodes 2000 --base-seed 100000 --out $R/heldout/lag_advisors > $R/heldout/lag_advisors.log 2>&1
@@ -28,7 +34,7 @@ for what in "${@:-validation heldout fresh300k}"; do
         python $R/criteria.py $R/headline >> $R/headline.log ;;
       fresh300k)
         $T nice -n 10 $EV --policies $LAG risk_advisor tuned_rule oracle hold_always --episodes 2000 --base-seed 300000 \
-          --reference tuned_rule --out $R/fresh300k > $R/fresh300k.log 2>&1
+          --outcome-cache runs/cache_eval_fresh300k --reference tuned_rule --out $R/fresh300k > $R/fresh300k.log 2>&1
         python $R/criteria.py $R/fresh300k >> $R/fresh300k.log ;;
     esac
   done
