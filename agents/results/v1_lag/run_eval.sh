@@ -23,7 +23,7 @@ for what in "${@:-validation heldout fresh300k}"; do
   for w in $what; do
     case $w in
       validation)
-        $T nice -n 10 $EV --policies $LAG risk_advisor tuned_rule oracle hold_always --episodes 1000 --base-seed 99000 \
+        $T nice -n 10 $EV --policies $LAG risk_advisor tuned_rule oracle hold_always --episodes 1000 --base-seed 99000 --allow-training-seeds \
           --outcome-cache runs/cache_eval_validation --reference tuned_rule --out $R/validation > $R/validation.log 2>&1
         python $R/criteria.py $R/validation >> $R/validation.log ;;
       heldout)
