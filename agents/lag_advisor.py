@@ -66,6 +66,7 @@ from agents.risk_advisor import (  # noqa: E402
 #: the held-out 100000+ and validation 99000+ blocks: 12000 + budget / ~50 steps stays < 99000).
 ONLINE_SEED0 = 12000
 E_MAX = 3.0
+MU_MIN = 1e-9
 
 
 @dataclass
@@ -257,7 +258,10 @@ def train(
     lam_final = float(np.mean([r["lam_used"] for r in tail]))
     costs = np.array([e["violation"] for e in episodes])
     meta = {
-        "mu": lam_final,
+        # RiskAdvisor needs mu > 0: a multiplier that ended at 0 (the constraint never bound) is
+        # stored as MU_MIN, the same policy (the top speed wherever speeds differ by > MU_MIN)
+        "mu": max(lam_final, MU_MIN),
+        "lam_final": lam_final,
         "limit": limit,
         "method": "lagrangian_loop",
         "fold_seed": seed,

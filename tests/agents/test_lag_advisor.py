@@ -106,4 +106,8 @@ def test_cli_tiny_budget(tmp_path: Path) -> None:
     from agents.baselines import build_rule
 
     rule = build_rule(f"risk:{out}", env_id="railwind/SpeedAdvisory-v1", level=1)
-    assert rule.mu == pytest.approx(summary["mu"])
+    assert rule.mu == pytest.approx(summary["mu"]) and rule.mu > 0.0
+    with (out / "iterations.csv").open() as f:
+        iters = list(csv.DictReader(f))
+    assert float(iters[0]["lam_used"]) == 0.0  # lambda starts at 0: every passage at the top speed
+    assert all(int(e["option"]) == 0 for e in episodes if int(e["iteration"]) == 0)

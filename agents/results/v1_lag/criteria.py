@@ -25,6 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("eval_dir", type=Path)
     p.add_argument("--runs", type=Path, default=HERE / "advisors")
+    p.add_argument("--prefix", default="lag_advisor_", help="the runs' policy names start with this")
     a = p.parse_args(argv)
     st = json.loads((a.eval_dir / "stats.json").read_text())
     pol = {r["policy"]: r for r in st["policies"]}
@@ -37,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         "training cost, last 20 % | all level-1 criteria |"
     )
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
-    for name in sorted(n for n in pol if n.startswith("lag_advisor_")):
+    for name in sorted(n for n in pol if n.startswith(a.prefix)):
         r, pr = pol[name], paired[name]
         run = json.loads((a.runs / name / "summary.json").read_text())
         share = (t_hold - r["trip_time_s"]) / (t_hold - t_orc)

@@ -12,6 +12,7 @@ set -e
 R=agents/results/v1_lag
 A=$R/advisors
 export PYTHONPATH=$PWD:$PWD/src OMP_NUM_THREADS=1
+LAG65="risk:$A/lag65_advisor_0 risk:$A/lag65_advisor_1 risk:$A/lag65_advisor_2"
 LAG="risk:$A/lag_advisor_0 risk:$A/lag_advisor_1 risk:$A/lag_advisor_2"
 EV="python agents/evaluate.py --env railwind/SpeedAdvisory-v1 --level 1 --lanes 16 --threads 1 --json --no-plots"
 T="/usr/bin/time -f %e_s_wall_%U_s_user"
@@ -36,6 +37,24 @@ for what in "${@:-validation heldout fresh300k}"; do
         $T nice -n 10 $EV --policies $LAG risk_advisor tuned_rule oracle hold_always --episodes 2000 --base-seed 300000 \
           --outcome-cache runs/cache_eval_fresh300k --reference tuned_rule --out $R/fresh300k > $R/fresh300k.log 2>&1
         python $R/criteria.py $R/fresh300k >> $R/fresh300k.log ;;
+      heldout65)  # the second round (L = 0.65 %): held-out, merged with the first round's headline inputs
+        $T nice -n 10 $EV --policies $LAG65 --episodes 2000 --base-seed 100000 --out $R/heldout/lag65_advisors > $R/heldout/lag65_advisors.log 2>&1
+        python agents/evaluate.py --env railwind/SpeedAdvisory-v1 --level 1 --reference tuned_rule --no-plots \
+          --merge $R/heldout/lag65_advisors $R/heldout/lag_advisors agents/results/v1_level1/baselines2000 \
+          agents/results/v1_bound/heldout/risk_advisors --out $R/headline65 > $R/headline65.log 2>&1
+        python $R/criteria.py $R/headline65 --prefix lag65_advisor_ >> $R/headline65.log ;;
+      validation65)
+        $T nice -n 10 $EV --policies $LAG65 --episodes 1000 --base-seed 99000 --allow-training-seeds \
+          --outcome-cache runs/cache_eval_validation --out $R/validation65_runs > $R/validation65_runs.log 2>&1
+        python agents/evaluate.py --env railwind/SpeedAdvisory-v1 --level 1 --reference tuned_rule --no-plots \
+          --merge $R/validation65_runs $R/validation --out $R/validation65 > $R/validation65.log 2>&1
+        python $R/criteria.py $R/validation65 --prefix lag65_advisor_ >> $R/validation65.log ;;
+      fresh300k65)
+        $T nice -n 10 $EV --policies $LAG65 --episodes 2000 --base-seed 300000 \
+          --outcome-cache runs/cache_eval_fresh300k --out $R/fresh300k65_runs > $R/fresh300k65_runs.log 2>&1
+        python agents/evaluate.py --env railwind/SpeedAdvisory-v1 --level 1 --reference tuned_rule --no-plots \
+          --merge $R/fresh300k65_runs $R/fresh300k --out $R/fresh300k65 > $R/fresh300k65.log 2>&1
+        python $R/criteria.py $R/fresh300k65 --prefix lag65_advisor_ >> $R/fresh300k65.log ;;
     esac
   done
 done
