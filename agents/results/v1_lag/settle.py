@@ -19,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 
 def main() -> int:
     out = {}
-    for run in sorted((HERE / "advisors").glob("lag_advisor_*")):
+    for run in sorted((HERE / "advisors").glob("lag*_advisor_*")):
         with (run / "iterations.csv").open() as f:
             it = list(csv.DictReader(f))
         s = json.loads((run / "summary.json").read_text())
