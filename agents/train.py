@@ -116,6 +116,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="after training, run the deterministic policy on N training seeds (99000 + i, "
         "the evaluation climate) and write validation.json (SpeedAdvisory-v1)",
     )
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="save the model and its VecNormalize statistics every STEPS env steps (at the end of "
+        "the rollout that crosses each multiple) in <run-dir>/checkpoints/<steps>/, each a run "
+        "folder that validate.py and evaluate.py load (model selection, agents/select_checkpoint.py)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (1: runs share the CPU)")
     p.add_argument("--quiet", action="store_true")
     return p
@@ -191,9 +200,10 @@ def main(argv: list[str] | None = None) -> int:
     lagrange = None
     if penalty is not None:
         lagrange = make_lagrange_callback(penalty, **dict(hp.get("lagrangian") or {}))
-    callback = CallbackList(
-        [episodes, _StopFileCallback(run_dir / "STOP")] + ([lagrange] if lagrange is not None else [])
-    )
+    callbacks = [episodes, _StopFileCallback(run_dir / "STOP")] + ([lagrange] if lagrange is not None else [])
+    if args.checkpoint_every > 0:
+        callbacks.append(_CheckpointCallback(run_dir, args.checkpoint_every))
+    callback = CallbackList(callbacks)
     t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=n_timesteps, callback=callback, progress_bar=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -250,6 +260,59 @@ class _StopFileCallback(_stop_file_callback_base()):
 
     def _on_step(self) -> bool:
         return not self.stop
+
+
+class _CheckpointCallback(_stop_file_callback_base()):
+    """Saves ``checkpoints/<steps>/`` (model.zip, vecnormalize.pkl, the run's config.yml and
+    args.yml, and ``checkpoint.json``: steps, lambda) once the policy has been updated on at least
+    each multiple of ``every`` env steps: at the start of the next rollout (after the update of
+    the one that crossed it) and at the end of training, so the last checkpoint is the final
+    model. A checkpoint is a run folder ``load_run`` reads.
+
+    (The level-2 runs ``ppo_lag_level2_sel_*`` of docs/agents.md's sixth pass ran a first
+    version that saved at the *end* of the crossing rollout, before its update: their
+    checkpoint ``<k * every>`` is the policy that collected the rollout ending at ``k * every``
+    steps (updated on ``k * every - 2048``), with the normalisation statistics it acted with at
+    the end of that rollout; their final model is the run folder's own model.zip.)"""
+
+    def __init__(self, run_dir: Path, every: int) -> None:
+        super().__init__()
+        if every <= 0:
+            raise ValueError(f"every={every!r} must be positive")
+        self.run_dir, self.every, self.next_at, self.saved = Path(run_dir), int(every), int(every), []
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        self._maybe_save()
+
+    def _on_training_end(self) -> None:
+        self._maybe_save()
+
+    def _maybe_save(self) -> None:
+        if self.num_timesteps < self.next_at:
+            return
+        self.save(self.num_timesteps)
+        while self.next_at <= self.num_timesteps:
+            self.next_at += self.every
+
+    def save(self, steps: int) -> Path:
+        import shutil
+
+        d = self.run_dir / "checkpoints" / f"{steps:07d}"
+        d.mkdir(parents=True, exist_ok=True)
+        self.model.save(d / "model.zip")
+        norm = self.model.get_vec_normalize_env()
+        if norm is not None:
+            norm.save(str(d / "vecnormalize.pkl"))
+        for f in ("config.yml", "args.yml"):
+            shutil.copy(self.run_dir / f, d / f)
+        lam = getattr(self.model, "lagrange_log", None)
+        meta = {"steps": int(steps), "lambda": (lam[-1].get("lambda") if lam else None)}
+        (d / "checkpoint.json").write_text(json.dumps(meta) + "\n", "utf-8")
+        self.saved.append(d)
+        return d
 
 
 def _tail_summary(lag_rows: list[dict] | None, episodes: list[dict[str, Any]]) -> dict[str, Any]:
