@@ -127,6 +127,16 @@ def _candidate(path: Path) -> dict[str, Any]:
     }
 
 
+def _copy_run(src: Path, dst: Path) -> None:
+    import shutil
+
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in ("model.zip", "vecnormalize.pkl", "config.yml", "args.yml", "validation.json"):
+        if (src / f).is_file():
+            shutil.copy(src / f, dst / f)
+    (dst / "selected_from.txt").write_text(f"{src}\n", "utf-8")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="Model selection on training seeds (module doc).")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -143,6 +153,11 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--rule", required=True, help="the json written by `rule`")
     s.add_argument("--margin-points", type=float, default=0.2)
     s.add_argument("--out", required=True)
+    s.add_argument(
+        "--copy-to",
+        default=None,
+        help="copy the chosen folder's model files here (its name is evaluate.py's policy label)",
+    )
     a = p.parse_args(argv)
     import torch
 
@@ -178,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         out["seeds"] = ref["seeds"]
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(out, indent=1) + "\n", "utf-8")
+        if a.copy_to:
+            _copy_run(Path(out["chosen"]), Path(a.copy_to))
         print(json.dumps({k: out[k] for k in ("chosen", "chosen_steps", "why", "allowance_violations")}))
     return 0
 

@@ -91,9 +91,23 @@ def test_tiny_run_checkpoints_load_validate_and_select(tmp_path: Path) -> None:
     select_main(["validate", *map(str, ckpts), "--episodes", str(n)])
     select_main(["rule", str(run), "--episodes", str(n), "--out", str(rule_json)])
     sel_json = tmp_path / "sel.json"
-    select_main(["select", *map(str, ckpts), "--rule", str(rule_json), "--out", str(sel_json)])
+    chosen = tmp_path / "ppo_lag_level2_sel_0"
+    select_main(
+        [
+            "select",
+            *map(str, ckpts),
+            "--rule",
+            str(rule_json),
+            "--out",
+            str(sel_json),
+            "--copy-to",
+            str(chosen),
+        ]
+    )
     sel = json.loads(sel_json.read_text())
     assert sel["chosen"] in {str(p) for p in ckpts}
+    src = Path(sel["chosen"])
+    assert (chosen / "model.zip").read_bytes() == (src / "model.zip").read_bytes()
     assert sel["seeds"] == [99000, 99000 + n - 1]
 
     # the reference (zero action through the run's residual advisor, native vector env) is the
