@@ -127,6 +127,35 @@ def _candidate(path: Path) -> dict[str, Any]:
     }
 
 
+def selection_table(selections: list[dict[str, Any]]) -> str:
+    """One row per candidate of each selection: steps, validation violations and speed, the
+    reference's, eligibility, and which was chosen."""
+    head = (
+        "| run | candidate (steps) | validation violations | rate | mean speed [km/h] "
+        "| rule: violations, speed | allowance | eligible | chosen |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
+    for sel in selections:
+        ref = sel["reference"]
+        for c in sel["candidates"]:
+            p = Path(c["name"])
+            run = p.parent.parent.name if p.parent.name == "checkpoints" else p.name
+            n, v = c["episodes"], c["violations"]
+            cells = [
+                run,
+                f"{c['steps']:,}",
+                f"{v} / {n}",
+                f"{100 * v / n:.2f} %",
+                f"{c['mean_speed_kmh']:.2f}",
+                f"{ref['violations']}, {ref['mean_speed_kmh']:.2f}",
+                str(sel["allowance_violations"]),
+                "yes" if c["eligible"] else "no",
+                "**chosen**" if c["name"] == sel["chosen"] else "",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _copy_run(src: Path, dst: Path) -> None:
     import shutil
 
@@ -158,7 +187,12 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="copy the chosen folder's model files here (its name is evaluate.py's policy label)",
     )
+    t = sub.add_parser("table", help="a markdown table of selection files")
+    t.add_argument("selections", nargs="+")
     a = p.parse_args(argv)
+    if a.cmd == "table":
+        print(selection_table([json.loads(Path(x).read_text("utf-8")) for x in a.selections]))
+        return 0
     import torch
 
     torch.set_num_threads(1)

@@ -14,7 +14,7 @@ pytest.importorskip("stable_baselines3")
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from agents.select_checkpoint import main as select_main  # noqa: E402
-from agents.select_checkpoint import select, validate_rule  # noqa: E402
+from agents.select_checkpoint import select, selection_table, validate_rule  # noqa: E402
 
 WK = "wrapper_kwargs={mode: residual_hold, residual_rule: tuned_rule, residual_scale: 0.05, hold_bias: 0.5}"
 REF = {"violations": 5, "episodes": 1000, "mean_speed_kmh": 85.2}
@@ -35,6 +35,8 @@ def test_fastest_eligible_is_chosen_not_the_fastest() -> None:
     assert out["allowance_violations"] == 7
     assert out["chosen"] == "b" and out["why"] == "fastest eligible"
     assert [c["eligible"] for c in out["candidates"]] == [True, True, False, True]
+    table = selection_table([out]).splitlines()
+    assert len(table) == 2 + 4 and "**chosen**" in table[3] and "**chosen**" not in table[4]
     # no margin: the allowance is the rule's own count, so b drops out and a is the fastest left
     assert select(cands, REF, margin_points=0.0)["chosen"] == "a"
 
