@@ -168,28 +168,35 @@ _S_ROWS = _S_CNT + 8
 
 
 @njit(**JIT_BATCH)
+def _rotate_lane(ring, w, v, by):  # pragma: no cover
+    """Rotate lane ``v``'s ring (Q/P and validity rows) so that position r holds what position
+    (r + by) mod w held, through the scratch copy after the ring's w positions."""
+    row = 16 * W
+    tmp0 = w * row
+    src = by
+    for r in range(w):
+        for k in range(16):
+            ring[tmp0 + r * row + k * W + v] = ring[src * row + k * W + v]
+        src = src + 1 if src + 1 < w else 0
+    for r in range(w):
+        for k in range(16):
+            ring[r * row + k * W + v] = ring[tmp0 + r * row + k * W + v]
+
+
+@njit(**JIT_BATCH)
 def _ring_in(st, ring, w):  # pragma: no cover
     """Start of :func:`chunk_indices_lanes`: per lane the window sums in the ring's physical
     order (as :func:`chunk_indices`), the ring rotated to start at the lane's write position,
     the step maxima reset."""
     row = 16 * W
-    tmp0 = w * row
     nan = math.nan
     for v in range(W):
-        start = int(st[_S_POS * W + v])
         for r in range(w):
             for k in range(8):
                 if ring[r * row + (8 + k) * W + v] != 0.0:
                     st[(_S_SUM + k) * W + v] += ring[r * row + k * W + v]
                     st[(_S_CNT + k) * W + v] += 1.0
-        src = start
-        for r in range(w):
-            for k in range(16):
-                ring[tmp0 + r * row + k * W + v] = ring[src * row + k * W + v]
-            src = src + 1 if src + 1 < w else 0
-        for r in range(w):
-            for k in range(16):
-                ring[r * row + k * W + v] = ring[tmp0 + r * row + k * W + v]
+        _rotate_lane(ring, w, v, int(st[_S_POS * W + v]))
         st[_S_MA * W + v] = nan
         st[_S_QP * W + v] = nan
         st[_S_OFF * W + v] = nan
@@ -201,17 +208,9 @@ def _ring_in(st, ring, w):  # pragma: no cover
 def _ring_out(st, ring, w):  # pragma: no cover
     """End of :func:`chunk_indices_lanes`: each lane's ring rotated back (its first position to
     the lane's start position)."""
-    row = 16 * W
-    tmp0 = w * row
     for v in range(W):
-        dst = int(st[_S_POS * W + v])
-        for r in range(w):
-            for k in range(16):
-                ring[tmp0 + dst * row + k * W + v] = ring[r * row + k * W + v]
-            dst = dst + 1 if dst + 1 < w else 0
-        for r in range(w):
-            for k in range(16):
-                ring[r * row + k * W + v] = ring[tmp0 + r * row + k * W + v]
+        start = int(st[_S_POS * W + v])
+        _rotate_lane(ring, w, v, (w - start) % w)
 
 
 @njit(**JIT_BATCH)  # nogil: a vector env runs one call per block per thread
