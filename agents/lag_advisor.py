@@ -58,6 +58,7 @@ from agents.risk_advisor import (  # noqa: E402
     TRAIN_SEEDS,
     choose,
     make_model,
+    nominal_speeds,
     option_features,
     training_labels,
 )
@@ -90,21 +91,6 @@ class PID:
         self.e_prev = e
         self.history.append({"cost": cost, "e": e, "integral": self.integral, "lam": self.lam})
         return self.lam
-
-
-def nominal_speeds_train(table, grid: list[np.ndarray], seeds: set[int]) -> np.ndarray:
-    """Median mean speed [km/h] of the arrived (held) rows of each grid speed and of the hold, on
-    the training seeds ``seeds`` only."""
-    out = []
-    for g in [*grid, np.array([-1.0], dtype=np.float32)]:
-        a = float(g[0])
-        v = [
-            r["mean_speed_kmh"]
-            for (s, ra), r in table.rows.items()
-            if s in seeds and ra == a and r["outcome"] in ("arrived", "held")
-        ]
-        out.append(float(np.median(v)))
-    return np.array(out)
 
 
 class Critic:
@@ -184,7 +170,7 @@ def train(
 
     X_off = features(off_seeds)
     y_off = training_labels(table, off_seeds, grid)
-    nominal = nominal_speeds_train(table, grid, set(off_seeds))
+    nominal = nominal_speeds(table, grid, set(off_seeds))  # training seeds only
     critic = Critic(X_off, y_off, seed)
     critic.fit()
     pid = PID(kp, ki, kd, limit)

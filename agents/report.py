@@ -255,6 +255,20 @@ def pareto_plot(results: list[dict[str, Any]], path: Path, title: str = "") -> P
     return path
 
 
+#: Left out of a zoomed Pareto plot: at 25 % and 14 km/h, line_speed and hold_always (and the
+#: widest CWC margins) squeeze the policies between 80 and 101 km/h into a corner.
+ZOOM_LEFT_OUT = ("line_speed", "hold_always", "cwc_m0.8", "cwc_m1")
+
+
+def pareto_zoom(episodes_csv: Path, path: Path, title: str) -> Path:
+    """:func:`pareto_plot` of an evaluation's ``episodes.csv`` without :data:`ZOOM_LEFT_OUT`."""
+    import pandas as pd
+
+    frame = pd.read_csv(episodes_csv)
+    frame = frame[~frame["policy"].isin(list(ZOOM_LEFT_OUT))]
+    return pareto_plot(policy_results(frame), path, title)
+
+
 def training_curves(runs: list[Path], path: Path) -> Path:
     """Rolling mean (40 episodes) of the training episodes' cost and length, and lambda."""
     import matplotlib

@@ -204,15 +204,16 @@ def training_labels(table, seeds: list[int], grid: list[np.ndarray]) -> np.ndarr
     return y
 
 
-def nominal_speeds(table, grid: list[np.ndarray]) -> np.ndarray:
-    """Median mean speed of the arrived (held) rows of each grid speed and of the hold [km/h]."""
+def nominal_speeds(table, grid: list[np.ndarray], seeds: set[int] | None = None) -> np.ndarray:
+    """Median mean speed of the arrived (held) rows of each grid speed and of the hold [km/h],
+    over every stored row or only those of ``seeds``."""
     out = []
     for g in [*grid, np.array([-1.0], dtype=np.float32)]:
         a = float(g[0])
         v = [
             r["mean_speed_kmh"]
-            for (_, ra), r in table.rows.items()
-            if ra == a and r["outcome"] in ("arrived", "held")
+            for (s, ra), r in table.rows.items()
+            if (seeds is None or s in seeds) and ra == a and r["outcome"] in ("arrived", "held")
         ]
         out.append(float(np.median(v)))
     return np.array(out)

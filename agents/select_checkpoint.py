@@ -36,14 +36,15 @@ if __package__ in (None, ""):  # run as a script: make `agents` importable from 
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
+from agents.evaluate import HELD_OUT_MIN_SEED  # noqa: E402
 from agents.validate import VALIDATION_BASE_SEED, run_batched, summarize, validate_run  # noqa: E402
-
-HELD_OUT = 100000
 
 
 def _seeds(episodes: int, base_seed: int) -> list[int]:
-    if not (0 < episodes and 0 <= base_seed and base_seed + episodes <= HELD_OUT):
-        raise ValueError(f"episodes={episodes!r} from {base_seed} must stay below the held-out {HELD_OUT}")
+    if not (0 < episodes and 0 <= base_seed and base_seed + episodes <= HELD_OUT_MIN_SEED):
+        raise ValueError(
+            f"episodes={episodes!r} from {base_seed} must stay below the held-out {HELD_OUT_MIN_SEED}"
+        )
     return list(range(base_seed, base_seed + episodes))
 
 

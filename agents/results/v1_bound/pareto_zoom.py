@@ -10,12 +10,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(REPO))
 
-import pandas as pd  # noqa: E402
+from agents.report import pareto_zoom  # noqa: E402
 
-from agents.report import pareto_plot, policy_results  # noqa: E402
-
-frame = pd.read_csv(Path(__file__).parent / "headline" / "episodes.csv")
-frame = frame[~frame["policy"].isin(["line_speed", "hold_always", "cwc_m0.8", "cwc_m1"])]
-out = REPO / "docs" / "figures" / "agents_v1_level1_s5_pareto.png"
-pareto_plot(policy_results(frame), out, "railwind/SpeedAdvisory-v1, level 1, 2,000 held-out paired episodes")
+out = pareto_zoom(
+    Path(__file__).parent / "headline" / "episodes.csv",
+    REPO / "docs" / "figures" / "agents_v1_level1_s5_pareto.png",
+    "railwind/SpeedAdvisory-v1, level 1, 2,000 held-out paired episodes",
+)
 print(out)
