@@ -112,7 +112,7 @@ def build_rule(name: str, env_id: str | None = None, level: int | None = None):
         path = Path(name[5:]) if name.startswith("risk:") else tuned_rule_path(env_id, level, "risk_advisor")
         if not (path.is_file() or (path / "advisor.json").is_file()):
             raise FileNotFoundError(f"{name}: no fitted advisor at {str(path)!r}; run agents/risk_advisor.py")
-        return RiskAdvisor.load(path)
+        return RiskAdvisor.load(path, level)
     if name == "hold_always":
         return HoldAlways()
     if name == "oracle":

@@ -10,7 +10,9 @@
 
 Policies: the rule names of :mod:`agents.baselines` (``line_speed``, ``fixed_<km/h>``, ``cwc``,
 ``cwc_m<margin>``, ``tuned_rule``, ``hold_always``, ``oracle``), ``random_gust`` (adversary env),
-or a run/model folder written by ``train.py`` (model.zip + vecnormalize.pkl), given by its path.
+a run/model folder written by ``train.py`` (model.zip + vecnormalize.pkl), given by its path, or
+the folder of a latched learned advisor (``agents/lag_advisor.py``: advisor.json + advisor.joblib,
+the same as ``risk:<folder>``; it must have been fitted at the evaluated level).
 
 **Engines** (``--engine``; SpeedAdvisory-v1). ``auto`` (default): the latched rules and the
 oracle are lookups in the outcome table of constant advice (:mod:`agents.outcomes`, replayed
@@ -76,8 +78,15 @@ HELD_OUT_MIN_SEED = 100_000  # evaluation seeds start here; training seeds stay 
 _POLICY_CACHE: dict[tuple[str, str, Any], Any] = {}
 
 
+def is_advisor_spec(spec: str) -> bool:
+    """A folder of a latched learned advisor (``agents/lag_advisor.py``: ``advisor.json`` and its
+    ``.joblib``), loaded as the ``risk:<folder>`` rule."""
+    return (Path(spec) / "advisor.json").is_file()
+
+
 def is_model_spec(spec: str) -> bool:
-    return Path(spec).is_dir()
+    """A run folder of ``train.py`` (a policy network)."""
+    return Path(spec).is_dir() and not is_advisor_spec(spec)
 
 
 def build_policy(spec: str, env_id: str, level: int | None, episode_seed: int = 0):
@@ -88,6 +97,8 @@ def build_policy(spec: str, env_id: str, level: int | None, episode_seed: int = 
         return RandomGustPolicy(episode_seed)
     if is_model_spec(spec):
         return load_run(spec)
+    if is_advisor_spec(spec):
+        return build_rule(f"risk:{spec}", env_id=env_id, level=level)
     return build_rule(spec, env_id=env_id, level=level)
 
 

@@ -18,10 +18,18 @@ Lagrangian method:
   Abbeel 2020) on the observed cost J_c of the iteration's on-policy episodes: a batch of fresh
   training seeds (12000 + i, the evaluation climate, each seed used once), relative error
   e = clip((J_c - L) / L, -1, E_MAX), integral I = max(0, I + e),
-  lambda = max(0, Kp e + Ki I + Kd (e - e_prev)).
+  lambda = max(0, Kp e + Ki I + Kd (e - e_prev));
+  or (``--controller log``, the seventh pass) by a **multiplicative integral** controller, dual
+  ascent in log lambda on the violation count: after each batch of n episodes with k violations,
+  I = I + k - L n and lambda = lambda0 exp(kappa I) (:class:`LogIntegral`). Its integral is the
+  run's excess of violations over L, so the training cost of any long stretch of episodes is held
+  near L to within a few violations, where the relative PID lets the last iterations' binomial
+  noise through (``agents/results/v1_lag3/sim_log.py`` compares the two on a synthetic cost curve).
+  Batches are small (32) and the critic is refitted every ``refit_every`` batches.
 
 The final policy is the final critic with lambda averaged over the last 20 % of the iterations
-(a Polyak average of the noisy multiplier), saved in ``risk_advisor``'s format
+(a Polyak average of the noisy multiplier: arithmetic for the PID, geometric for the log
+controller, whose state is log lambda), saved in ``risk_advisor``'s format
 (``advisor.json`` + ``.joblib``, loaded by ``evaluate.py`` as ``risk:<folder>``). The run's
 files: ``train_log.csv`` (per episode: iteration, seed, option, violation, steps, speed, lambda),
 ``iterations.csv`` (per iteration: J_c, lambda, e, I, steps) and ``summary.json`` (the settle
@@ -30,7 +38,12 @@ wall and CPU time). Env steps are the on-policy episodes' steps (each episode is
 (seed, option) and is looked up when a replay of it is cached, counted all the same); the
 offline table is not counted in them (it is shared with ``risk_advisor``).
 
+Level 2 (``--level 2``, no forecast) is the same loop on level 2's outcome table and first
+observations: the forecast features are NaN there, which the boosted model takes as missing.
+
     python agents/lag_advisor.py --seed 0 --limit 0.0075 --steps 4e5 --out DIR [--cache DIR]
+    python agents/lag_advisor.py --controller log --lam0 1688 --kappa 0.6 --batch 32 --refit-every 12 \
+        --seed 0 --limit 0.0075 --steps 4e5 --out DIR [--level 2]
 """
 
 from __future__ import annotations
@@ -39,6 +52,7 @@ import argparse
 import csv
 import hashlib
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -52,14 +66,15 @@ import numpy as np  # noqa: E402
 
 from agents.risk_advisor import (  # noqa: E402
     ENV,
-    FEATURES,
     GBM_PARAMS,
     N_SPEEDS,
     TRAIN_SEEDS,
     choose,
+    level_features,
     make_model,
     nominal_speeds,
     option_features,
+    select_features,
     training_labels,
 )
 
@@ -68,6 +83,8 @@ from agents.risk_advisor import (  # noqa: E402
 ONLINE_SEED0 = 12000
 E_MAX = 3.0
 MU_MIN = 1e-9
+LEVELS = (1, 2)
+CONTROLLERS = ("pid", "log")
 
 
 @dataclass
@@ -90,6 +107,35 @@ class PID:
         self.lam = max(0.0, self.kp * e + self.ki * self.integral + self.kd * (e - self.e_prev))
         self.e_prev = e
         self.history.append({"cost": cost, "e": e, "integral": self.integral, "lam": self.lam})
+        return self.lam
+
+
+@dataclass
+class LogIntegral:
+    """Multiplicative integral multiplier (module doc): lambda = lam0 exp(kappa I), with I the
+    running excess of violations over ``limit`` per episode."""
+
+    lam0: float
+    kappa: float
+    limit: float
+    integral: float = 0.0
+    lam: float = field(init=False)
+    history: list[dict[str, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not (self.lam0 > 0.0 and math.isfinite(self.lam0)):
+            raise ValueError(f"lam0 must be finite and > 0 for the log controller, got {self.lam0!r}")
+        if not self.kappa > 0.0:
+            raise ValueError(f"kappa must be > 0, got {self.kappa!r}")
+        self.lam = self.lam0
+
+    def update(self, violations: int, episodes: int) -> float:
+        e = violations - self.limit * episodes
+        self.integral += e
+        self.lam = self.lam0 * math.exp(self.kappa * self.integral)
+        self.history.append(
+            {"cost": violations / episodes, "e": e, "integral": self.integral, "lam": self.lam}
+        )
         return self.lam
 
 
@@ -152,28 +198,45 @@ def train(
     cache_dir: Path | None,
     lanes: int = 16,
     log=print,
+    *,
+    level: int = 1,
+    controller: str = "pid",
+    lam0: float = 0.0,
+    kappa: float = 0.6,
+    refit_every: int = 1,
 ) -> tuple[Any, dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
-    """Run the loop (module doc); the final critic, the advisor's meta, episode and iteration logs."""
+    """Run the loop (module doc); the final critic, the advisor's meta, episode and iteration logs.
+    One iteration is a batch of ``batch`` episodes and one multiplier update; the critic is
+    refitted every ``refit_every`` iterations."""
     from agents import evaluate as ev
     from agents.baselines import V1CWC, first_observation
     from agents.outcomes import DEFAULT_CACHE_DIR, OutcomeTable
 
-    cfg, _ = ev.eval_config(ev.build_parser().parse_args(["--env", ENV, "--level", "1"]))
+    if level not in LEVELS:
+        raise ValueError(f"level must be one of {LEVELS} (the levels with turbulence), got {level!r}")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    if refit_every < 1:
+        raise ValueError(f"refit_every must be >= 1 iteration, got {refit_every!r}")
+    cfg, _ = ev.eval_config(ev.build_parser().parse_args(["--env", ENV, "--level", str(level)]))
     table = OutcomeTable(ENV, cfg, cache_dir or DEFAULT_CACHE_DIR, lanes=lanes, threads=1)
     cwc, grid = V1CWC(0.0).rule, [r for _, r in table.oracle_grid()]
     options = [*grid, np.array([-1.0], dtype=np.float32)]
     off_seeds = list(range(*TRAIN_SEEDS))
 
+    names = level_features(level)
+
     def features(seeds: list[int]) -> np.ndarray:
         fo = table.first_obs(seeds)
-        return np.stack([option_features(first_observation(fo[s], table.env), cwc) for s in seeds])
+        X = np.stack([option_features(first_observation(fo[s], table.env), cwc) for s in seeds])
+        return select_features(X, names)
 
     X_off = features(off_seeds)
     y_off = training_labels(table, off_seeds, grid)
     nominal = nominal_speeds(table, grid, set(off_seeds))  # training seeds only
     critic = Critic(X_off, y_off, seed)
     critic.fit()
-    pid = PID(kp, ki, kd, limit)
+    pid = PID(kp, ki, kd, limit) if controller == "pid" else LogIntegral(lam0, kappa, limit)
     rng = np.random.default_rng(seed)
     # a seed-specific order of the fresh seeds: the runs share the pool, not the batches
     pool_n = int(steps / 40) + batch
@@ -212,8 +275,13 @@ def train(
         run = idx < N_SPEEDS
         critic.add(X[run, idx[run]], viol[run])
         cost = float(viol.mean())
-        pid.update(cost)
-        critic.fit()
+        if controller == "pid":
+            pid.update(cost)
+        else:
+            pid.update(int(viol.sum()), len(seeds))
+        if (it + 1) % refit_every == 0:
+            critic.fit()
+            table.save()  # the replays so far survive an interrupted run
         h = pid.history[-1]
         iters.append(
             {
@@ -241,7 +309,8 @@ def train(
         it += 1
     table.save()
     tail = iters[len(iters) - max(1, int(round(0.2 * len(iters)))) :]
-    lam_final = float(np.mean([r["lam_used"] for r in tail]))
+    lam_tail = np.array([r["lam_used"] for r in tail])
+    lam_final = float(np.mean(lam_tail) if controller == "pid" else np.exp(np.mean(np.log(lam_tail))))
     costs = np.array([e["violation"] for e in episodes])
     meta = {
         # RiskAdvisor needs mu > 0: a multiplier that ended at 0 (the constraint never bound) is
@@ -250,13 +319,18 @@ def train(
         "lam_final": lam_final,
         "limit": limit,
         "method": "lagrangian_loop",
+        "level": level,
         "fold_seed": seed,
         "nominal_speed_kmh": nominal.tolist(),
         "train_seeds": [off_seeds[0], off_seeds[-1]],
         "online_seeds": [int(pool[:pos].min()), int(pool[:pos].max())],
-        "features": list(FEATURES),
+        "features": list(names),
         "gbm": {**GBM_PARAMS, "random_state": seed},
-        "pid": {"kp": kp, "ki": ki, "kd": kd, "e_max": E_MAX, "batch": batch},
+        "controller": controller,
+        "pid": {"kp": kp, "ki": ki, "kd": kd, "e_max": E_MAX, "batch": batch}
+        if controller == "pid"
+        else {"lam0": lam0, "kappa": kappa, "batch": batch},
+        "refit_every": refit_every,
         "iterations": len(iters),
         "episodes": len(episodes),
         "env_steps": used,
@@ -286,17 +360,35 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="the run's seed: batch order, critic random_state")
     p.add_argument("--limit", type=float, default=0.0075, help="the chance-constraint limit L on E[c]")
     p.add_argument("--steps", type=float, default=4e5, help="env steps of on-policy episodes")
-    p.add_argument("--batch", type=int, default=400, help="episodes per iteration")
-    p.add_argument("--kp", type=float, default=100.0)
-    p.add_argument("--ki", type=float, default=120.0)
-    p.add_argument("--kd", type=float, default=0.0)
+    p.add_argument("--level", type=int, default=1, choices=LEVELS, help="SpeedAdvisory-v1's level")
+    p.add_argument("--batch", type=int, default=400, help="episodes per iteration (one multiplier update)")
+    p.add_argument("--refit-every", type=int, default=1, help="iterations per critic refit")
+    p.add_argument("--controller", choices=CONTROLLERS, default="pid", help="the multiplier's update")
+    p.add_argument("--kp", type=float, default=100.0, help="PID: proportional gain")
+    p.add_argument("--ki", type=float, default=120.0, help="PID: integral gain")
+    p.add_argument("--kd", type=float, default=0.0, help="PID: derivative gain")
+    p.add_argument("--lam0", type=float, default=0.0, help="log: the starting multiplier (> 0)")
+    p.add_argument("--kappa", type=float, default=0.6, help="log: gain per violation in log lambda")
     p.add_argument("--cache", type=Path, default=None, help="outcome-table folder (default: the committed)")
     p.add_argument("--out", type=Path, required=True, help="the run's folder")
     a = p.parse_args(argv)
     t0, c0 = time.perf_counter(), time.process_time()
     a.out.mkdir(parents=True, exist_ok=True)
     model, meta, episodes, iters = train(
-        a.seed, a.limit, a.steps, a.batch, a.kp, a.ki, a.kd, a.cache, log=lambda s: print(s, flush=True)
+        a.seed,
+        a.limit,
+        a.steps,
+        a.batch,
+        a.kp,
+        a.ki,
+        a.kd,
+        a.cache,
+        log=lambda s: print(s, flush=True),
+        level=a.level,
+        controller=a.controller,
+        lam0=a.lam0,
+        kappa=a.kappa,
+        refit_every=a.refit_every,
     )
     model_path = a.out / "advisor.joblib"
     joblib.dump(model, model_path)

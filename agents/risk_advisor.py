@@ -64,6 +64,22 @@ FEATURES = (
     "gust_over_u_crit",
     "forecast_over_u_crit",
 )
+#: The features of the forecast block, which level 2 does not have (its model is fitted without them).
+FORECAST_FEATURES = ("forecast_ms", "forecast_over_sin_ms", "forecast_over_u_crit")
+
+
+def level_features(level: int) -> tuple[str, ...]:
+    """The features a level's observation gives: all at level 1, all but the forecast's at level 2."""
+    return FEATURES if int(level) == 1 else tuple(f for f in FEATURES if f not in FORECAST_FEATURES)
+
+
+def select_features(X: np.ndarray, names) -> np.ndarray:
+    """The columns ``names`` of option rows ``X`` (last axis: :data:`FEATURES`)."""
+    if tuple(names) == FEATURES:
+        return X
+    return X[..., [FEATURES.index(n) for n in names]]
+
+
 #: The model's hyperparameters (``HistGradientBoostingClassifier``).
 GBM_PARAMS = {
     "max_iter": 300,
@@ -248,13 +264,20 @@ class RiskAdvisor(LatchedRule):
             )
 
     @classmethod
-    def load(cls, path: str | Path) -> RiskAdvisor:
+    def load(cls, path: str | Path, level: int | None = None) -> RiskAdvisor:
         """The advisor of ``agents/risk_advisor.py``'s JSON, or of a folder's ``advisor.json``
-        (the ``.joblib`` model file beside it, its SHA-256 checked)."""
+        (the ``.joblib`` model file beside it, its SHA-256 checked). ``level``: the env level it
+        is to run at, which must be the one it was fitted at (files without one: level 1)."""
         import joblib
 
         path = Path(path) / "advisor.json" if Path(path).is_dir() else Path(path)
         d = json.loads(path.read_text("utf-8"))
+        fitted = int(d.get("level", 1))
+        if level is not None and int(level) != fitted:
+            raise ValueError(
+                f"{str(path)!r} was fitted at level {fitted}; it cannot advise at level {level} "
+                "(its features are that level's observations)"
+            )
         model_path = path.with_suffix(".joblib")
         digest = hashlib.sha256(model_path.read_bytes()).hexdigest()
         if digest != d["model_sha256"]:
@@ -263,7 +286,7 @@ class RiskAdvisor(LatchedRule):
 
     def risks(self, first: dict[str, Any]) -> np.ndarray:
         """P(violation) of each grid speed, fastest first."""
-        x = option_features(first, self.cwc)
+        x = select_features(option_features(first, self.cwc), self.meta.get("features", FEATURES))
         # one OpenMP thread: for 9 rows the threads only cost (on a loaded machine, spinning
         # threads made one call take seconds); the predictions do not depend on it
         with _one_thread():
