@@ -29,34 +29,37 @@ def J(lam: float, scale: float) -> float:
     return 0.25 if lam <= 1 else min(0.25, 0.007 * scale * (lam / 1250) ** -1.5)
 
 
-def run(make, batch: int, rng, scale: float, geometric: bool) -> tuple[float, float]:
-    ctl, lams, counts = make(), [], []
+def run(make, lam0: float, batch: int, rng, scale: float, geometric: bool) -> tuple[float, float]:
+    ctl, lams, counts = make(lam0), [], []
     for _ in range(N // batch):
         k = int(rng.binomial(batch, J(ctl.lam, scale)))
         lams.append(ctl.lam)
         counts.append(k)
-        ctl.update(k / batch) if isinstance(ctl, PID) else ctl.update(k, batch)
+        if isinstance(ctl, PID):
+            ctl.update(k / batch)
+        else:
+            ctl.update(k, batch)
     t = max(1, round(0.2 * len(lams)))
     tail = np.array(lams[-t:])
     lam_f = float(np.exp(np.mean(np.log(np.maximum(tail, 1e-9))))) if geometric else float(tail.mean())
     return sum(counts[-t:]) / (t * batch), J(lam_f, scale)
 
 
+def controllers(L: float):
+    """(name, batch, geometric final mean, factory of lam0) of each controller compared."""
+    yield "pid Kp 100 Ki 120, batch 400", 400, False, lambda lam0: PID(100.0, 120.0, 0.0, L)
+    for k in (0.3, 0.6, 0.9):
+        yield f"log kappa {k}, batch 32", 32, True, lambda lam0, k=k: LogIntegral(lam0, k, L)
+
+
 def main() -> None:
     for L in (0.0065, 0.0075):
-        settings = [
-            ("pid Kp 100 Ki 120, batch 400", 400, False, lambda lam0: PID(100.0, 120.0, 0.0, L)),
-            *[
-                (f"log kappa {k}, batch 32", 32, True, lambda lam0, k=k: LogIntegral(lam0, k, L))
-                for k in (0.3, 0.6, 0.9)
-            ],
-        ]
-        for name, batch, geometric, make in settings:
+        for name, batch, geometric, make in controllers(L):
             inb, fin = [], []
             for r in range(3000):
                 rng = np.random.default_rng(r)
                 scale, lam0 = np.exp(rng.normal(0, 0.3)), 1688 * np.exp(rng.normal(0, 0.3))
-                obs, true = run(lambda: make(lam0), batch, rng, scale, geometric)
+                obs, true = run(make, lam0, batch, rng, scale, geometric)
                 inb.append(0.8 * L <= obs <= 1.2 * L)
                 fin.append(true)
             fin = np.array(fin)
