@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 ENV = "railwind/SpeedAdvisory-v1"
-MODEL = REPO / "agents" / "models" / "advisor_v1_level1"
+MODEL = REPO / "agents" / "models" / "ppo_lag_decide_level1"  # a policy network (the batched lanes)
 
 
 def main(argv: list[str] | None = None) -> int:

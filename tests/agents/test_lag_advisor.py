@@ -6,9 +6,15 @@
   +-20 % of L (noise-free), and within 10 % of lambda* on a Bernoulli-sampled cost with large
   batches. A controller that does not integrate (Ki = 0, pure P) must fail the same check, so the
   test can tell a working loop from one that does not settle.
+* The multiplicative integral controller (``LogIntegral``) has the same known root on the same
+  curve; its state is the run's count of violations over L, so the observed cost of a long stretch
+  of Bernoulli episodes is held at L to within a few violations, much closer than the binomial
+  noise of a fixed policy at L (the reason for the seventh pass).
 * ``settle`` counts the last 20 % of the episodes and compares their mean with L +- 20 %.
 * A tiny-budget run of the CLI on a copy of the committed outcome table writes the advisor, which
-  loads as a ``risk:<folder>`` latched rule, and logs whose steps add up to the summary's.
+  loads as a ``risk:<folder>`` latched rule, and logs whose steps add up to the summary's; at
+  level 2 it is fitted without the forecast features, loads by its folder's path in
+  ``evaluate.py`` and refuses to advise at level 1.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 pytest.importorskip("sklearn")
 
-from agents.lag_advisor import PID, settle  # noqa: E402
+from agents.lag_advisor import PID, LogIntegral, settle  # noqa: E402
 
 L = 0.0075
 
@@ -76,6 +82,42 @@ def test_pid_error_is_clipped_and_multiplier_nonnegative() -> None:
     assert pid.integral == 0.0 and pid.lam == 0.0
 
 
+def test_log_integral_settles_on_the_known_root() -> None:
+    # noise-free with a fractional "count": d(log lambda) = kappa (J - L) n per batch, a stable
+    # loop around lambda* = s ln(J0 / L) (the same curve as the PID's test)
+    root = 200.0 * math.log(0.25 / L)
+    ctl = LogIntegral(lam0=300.0, kappa=0.5, limit=L)
+    for _ in range(400):
+        j = _cost(ctl.lam)
+        ctl.update(j * 32, 32)
+    assert abs(ctl.lam - root) / root < 0.02
+    assert ctl.integral == pytest.approx(math.log(ctl.lam / 300.0) / 0.5)
+
+
+def test_log_integral_holds_the_running_cost_at_the_limit() -> None:
+    # Bernoulli episodes in batches of 32: the integral is (violations - L * episodes) so far, and
+    # it stays within a few violations, so the observed cost of the last 2,000 episodes sits
+    # within +-20 % of L; a fixed policy at exactly L misses that band a third of the time
+    # (Binomial(2000, L): P(12 <= k <= 18) = 0.64)
+    rng = np.random.default_rng(1)
+    ctl, viol = LogIntegral(lam0=300.0, kappa=0.6, limit=L), []
+    for _ in range(8000 // 32):
+        k = int(rng.binomial(32, _cost(ctl.lam)))
+        viol += [1] * k + [0] * (32 - k)
+        ctl.update(k, 32)
+    assert abs(ctl.integral - (sum(viol) - L * len(viol))) < 1e-9
+    assert max(abs(h["integral"]) for h in ctl.history[50:]) < 8.0
+    tail = np.array(viol[-2000:])
+    assert 0.8 * L <= tail.mean() <= 1.2 * L, tail.mean()
+
+
+def test_log_integral_refuses_a_zero_start() -> None:
+    with pytest.raises(ValueError, match="lam0"):
+        LogIntegral(lam0=0.0, kappa=0.6, limit=L)
+    with pytest.raises(ValueError, match="kappa"):
+        LogIntegral(lam0=10.0, kappa=0.0, limit=L)
+
+
 def test_settle_counts_the_last_fifth() -> None:
     costs = np.zeros(1000, dtype=int)
     costs[:100] = 1  # the early violations do not count
@@ -111,3 +153,32 @@ def test_cli_tiny_budget(tmp_path: Path) -> None:
         iters = list(csv.DictReader(f))
     assert float(iters[0]["lam_used"]) == 0.0  # lambda starts at 0: every passage at the top speed
     assert all(int(e["option"]) == 0 for e in episodes if int(e["iteration"]) == 0)
+
+
+@pytest.mark.slow
+def test_cli_level2_log_controller(tmp_path: Path) -> None:
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for f in (REPO / "agents" / "data" / "outcomes").glob("speedadvisory_v1_level2_*"):
+        shutil.copy(f, cache / f.name)
+    out = tmp_path / "run2"
+    cmd = [sys.executable, str(REPO / "agents" / "lag_advisor.py"), "--seed", "1", "--steps", "150"]
+    cmd += ["--level", "2", "--controller", "log", "--lam0", "900", "--kappa", "0.6", "--batch", "2"]
+    cmd += ["--refit-every", "2", "--cache", str(cache), "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    meta = json.loads((out / "advisor.json").read_text())
+    assert meta["level"] == 2 and meta["controller"] == "log"
+    assert not any(f.startswith("forecast") for f in meta["features"])
+    with (out / "iterations.csv").open() as f:
+        iters = list(csv.DictReader(f))
+    assert float(iters[0]["lam_used"]) == 900.0
+    for a, b in zip(iters, iters[1:], strict=False):  # lambda = lam0 exp(kappa I), I the excess count
+        assert float(b["lam_used"]) == pytest.approx(900.0 * math.exp(0.6 * float(a["integral"])))
+    from agents.evaluate import build_policy, is_advisor_spec, is_model_spec
+
+    assert is_advisor_spec(str(out)) and not is_model_spec(str(out))
+    adv = build_policy(str(out), "railwind/SpeedAdvisory-v1", 2)
+    assert adv.mu == pytest.approx(meta["mu"])
+    with pytest.raises(ValueError, match="fitted at level 2"):
+        build_policy(str(out), "railwind/SpeedAdvisory-v1", 1)

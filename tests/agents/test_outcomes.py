@@ -32,7 +32,7 @@ from agents.rollouts import Job, LaneRunner, run_model  # noqa: E402
 
 ENV = "railwind/SpeedAdvisory-v1"
 SEEDS = [100014, 100135, 100030]
-MODEL = REPO / "agents" / "models" / "advisor_v1_level1"
+MODEL = REPO / "agents" / "models" / "ppo_lag_decide_level1"  # a policy network: the lanes path
 
 pytestmark = pytest.mark.slow
 
