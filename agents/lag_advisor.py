@@ -165,6 +165,67 @@ class Critic:
         return self.model.predict_proba(X.reshape(-1, X.shape[-1]))[:, 1].reshape(X.shape[:2])
 
 
+def poisson_multiplier(
+    lams: np.ndarray, violations: np.ndarray, episodes: np.ndarray, target: float, share: float = 0.8
+) -> dict[str, Any]:
+    """The multiplier whose policy's cost is ``target``, from the run's own updates (the eighth
+    pass's final multiplier): a Poisson regression (statsmodels GLM, log link, offset log n) of
+    each update's violation count on log lambda over the last ``share`` of the updates,
+    log E[k / n] = a + b log lambda, solved for E[k / n] = ``target``. Every episode of that part
+    of the run informs it, where an average of lambda only averages the controller's sawtooth.
+    Raises ``ValueError`` if the fitted cost does not fall with lambda (b >= 0)."""
+    import statsmodels.api as sm
+
+    if not 0.0 < target < 1.0:
+        raise ValueError(f"target must be a violation rate in (0, 1), got {target!r}")
+    if not 0.0 < share <= 1.0:
+        raise ValueError(f"share must be in (0, 1], got {share!r}")
+    lams, k, n = (np.asarray(v, dtype=float) for v in (lams, violations, episodes))
+    m = len(lams) - int(round(share * len(lams)))
+    x = np.log(lams[m:])
+    x0 = float(x.mean())  # centred: a is the log cost at the window's geometric-mean lambda
+    fit = sm.GLM(k[m:], sm.add_constant(x - x0), family=sm.families.Poisson(), offset=np.log(n[m:])).fit()
+    a, b = (float(v) for v in fit.params)
+    if not b < 0.0:
+        raise ValueError(
+            f"the cost does not fall with lambda over the last {share:.0%} of the run (b = {b:.3g})"
+        )
+    return {
+        "lam": float(np.exp(x0 + (np.log(target) - a) / b)),
+        "target": target,
+        "share": share,
+        "updates": len(x),
+        "episodes": int(n[m:].sum()),
+        "violations": int(k[m:].sum()),
+        "a": a,
+        "b": b,
+        "b_se": float(fit.bse[1]),
+        "lam_geometric_mean": float(np.exp(x0)),
+    }
+
+
+def refinal(run: Path, out: Path, target: float, share: float = 0.8) -> dict[str, Any]:
+    """A run's advisor with its final multiplier re-derived by :func:`poisson_multiplier` from its
+    ``iterations.csv`` (the critic and everything else unchanged), written to the folder ``out``."""
+    import shutil
+
+    with (run / "iterations.csv").open() as f:
+        it = list(csv.DictReader(f))
+    lam, k, n = (np.array([float(r[c]) for r in it]) for c in ("lam_used", "violations", "episodes"))
+    fin = poisson_multiplier(lam, k, n, target, share)
+    meta = json.loads((run / "advisor.json").read_text("utf-8"))
+    meta.update(
+        mu=fin["lam"], lam_final=fin["lam"], final_rule={"rule": "poisson", **fin}, source_run=str(run)
+    )
+    meta["final_rule"]["lam_final_before"] = json.loads((run / "advisor.json").read_text("utf-8"))["mu"]
+    out.mkdir(parents=True, exist_ok=True)
+    for f in ("advisor.joblib", "iterations.csv", "summary.json", "train_log.csv.gz", "train.log"):
+        if (run / f).is_file():
+            shutil.copy(run / f, out / f)
+    (out / "advisor.json").write_text(json.dumps(meta, indent=1) + "\n", "utf-8")
+    return meta
+
+
 def settle(costs: np.ndarray, limit: float, share: float = 0.2, band: float = 0.2) -> dict[str, Any]:
     """The issue's settle criterion on the per-episode training costs ``costs`` (in training
     order): the mean over the last ``share`` of the episodes within ``limit`` * (1 +- ``band``),
@@ -371,7 +432,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--kappa", type=float, default=0.6, help="log: gain per violation in log lambda")
     p.add_argument("--cache", type=Path, default=None, help="outcome-table folder (default: the committed)")
     p.add_argument("--out", type=Path, required=True, help="the run's folder")
+    p.add_argument(
+        "--refinal",
+        type=Path,
+        default=None,
+        help="no training: write the advisor of this run folder with its final multiplier re-derived "
+        "by Poisson regression (poisson_multiplier) to --out",
+    )
+    p.add_argument("--final-target", type=float, default=None, help="--refinal: the final policy's cost")
+    p.add_argument("--final-share", type=float, default=0.8, help="--refinal: the share of updates fitted")
     a = p.parse_args(argv)
+    if a.refinal is not None:
+        if a.final_target is None:
+            p.error("--refinal needs --final-target")
+        meta = refinal(a.refinal, a.out, a.final_target, a.final_share)
+        print(json.dumps(meta["final_rule"], indent=1))
+        return 0
     t0, c0 = time.perf_counter(), time.process_time()
     a.out.mkdir(parents=True, exist_ok=True)
     model, meta, episodes, iters = train(
