@@ -260,12 +260,14 @@ def pareto_plot(results: list[dict[str, Any]], path: Path, title: str = "") -> P
 ZOOM_LEFT_OUT = ("line_speed", "hold_always", "cwc_m0.8", "cwc_m1")
 
 
-def pareto_zoom(episodes_csv: Path, path: Path, title: str) -> Path:
-    """:func:`pareto_plot` of an evaluation's ``episodes.csv`` without :data:`ZOOM_LEFT_OUT`."""
+def pareto_zoom(episodes_csv: Path | list[Path], path: Path, title: str, left_out=ZOOM_LEFT_OUT) -> Path:
+    """:func:`pareto_plot` of an evaluation's ``episodes.csv`` (or of several on the same seeds,
+    concatenated: the inputs of a merge) without the policies ``left_out``."""
     import pandas as pd
 
-    frame = pd.read_csv(episodes_csv)
-    frame = frame[~frame["policy"].isin(list(ZOOM_LEFT_OUT))]
+    files = episodes_csv if isinstance(episodes_csv, list) else [episodes_csv]
+    frame = pd.concat([pd.read_csv(f) for f in files], ignore_index=True)
+    frame = frame[~frame["policy"].isin(list(left_out))]
     return pareto_plot(policy_results(frame), path, title)
 
 
