@@ -3,11 +3,11 @@
 
 Reads each evaluation's ``criteria.json`` (``v1_lag/criteria.py``: the sixth pass's two rounds, the
 seventh and eighth passes) and fits, per seed set, speed gain = a + b * rate [%] (least squares)
-over the advisors evaluated on it. On one set the advisors lie on one line (a faster advisor
-violates on more of the same seeds); the line moves from set to set. Per set: the fit, its
-residual sd, the violation count at which the fitted gain is +3 km/h (k3), and so the window of
-counts k3 <= k <= 20 in which an advisor on that line meets both "+3 km/h" and "<= 1 %", with the
-counts the advisors had.
+over the advisors evaluated on it (sets with at least 6). On one set the advisors lie near one
+line (a faster advisor violates on more of the same seeds); the line moves from set to set. Per
+set: the fit, its residual sd, the violation count at which the fitted gain is +3 km/h (k3), and
+so the window of counts k3 <= k <= 20 in which an advisor on that line meets both "+3 km/h" and
+"<= 1 %", with the counts the advisors had.
 
     python agents/results/v1_lag3/frontier.py      # writes frontier.json beside it
 """
@@ -51,7 +51,7 @@ def main() -> None:
     for name, dirs in SETS.items():
         pts = points(dirs)
         r = {"n": len(pts), "points": pts}
-        if len(pts) >= 3:
+        if len(pts) >= 6:  # a line through fewer advisors says little
             rate, gain = np.array([p[1] for p in pts]), np.array([p[2] for p in pts])
             b, a = np.polyfit(rate, gain, 1)
             k3 = max(0, math.ceil((3 - a) / b / 100 * 2000 - 1e-9))
