@@ -298,19 +298,28 @@ class _CheckpointCallback(_stop_file_callback_base()):
             self.next_at += self.every
 
     def save(self, steps: int) -> Path:
+        """Write the checkpoint into a hidden sibling folder, then rename it into place: a run
+        killed while saving leaves no partial ``checkpoints/<steps>/`` (only a ``.<steps>.*.tmp``
+        folder, which no reader lists as a checkpoint and the next save of those steps replaces)."""
+        import os
         import shutil
 
         d = self.run_dir / "checkpoints" / f"{steps:07d}"
-        d.mkdir(parents=True, exist_ok=True)
-        self.model.save(d / "model.zip")
+        tmp = d.with_name(f".{d.name}.{os.getpid()}.tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        self.model.save(tmp / "model.zip")
         norm = self.model.get_vec_normalize_env()
         if norm is not None:
-            norm.save(str(d / "vecnormalize.pkl"))
+            norm.save(str(tmp / "vecnormalize.pkl"))
         for f in ("config.yml", "args.yml"):
-            shutil.copy(self.run_dir / f, d / f)
+            shutil.copy(self.run_dir / f, tmp / f)
         lam = getattr(self.model, "lagrange_log", None)
         meta = {"steps": int(steps), "lambda": (lam[-1].get("lambda") if lam else None)}
-        (d / "checkpoint.json").write_text(json.dumps(meta) + "\n", "utf-8")
+        (tmp / "checkpoint.json").write_text(json.dumps(meta) + "\n", "utf-8")
+        if d.exists():  # a re-run over an old run folder: the new checkpoint wins
+            shutil.rmtree(d)
+        os.replace(tmp, d)
         self.saved.append(d)
         return d
 

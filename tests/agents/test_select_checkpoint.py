@@ -74,6 +74,7 @@ def test_tiny_run_checkpoints_load_validate_and_select(tmp_path: Path) -> None:
     )  # fmt: skip
     assert rc == 0
     ckpts = sorted((run / "checkpoints").iterdir())
+    # written into hidden folders and renamed into place: no temporary folder is left behind
     assert [p.name for p in ckpts] == ["0000128", "0000256"]
     assert json.loads((ckpts[0] / "checkpoint.json").read_text())["steps"] == 128
     for p in ckpts:
