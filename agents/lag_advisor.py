@@ -69,6 +69,7 @@ from agents.risk_advisor import (  # noqa: E402
     GBM_PARAMS,
     N_SPEEDS,
     TRAIN_SEEDS,
+    MeanClassifier,
     choose,
     level_features,
     make_model,
@@ -142,10 +143,12 @@ class LogIntegral:
 class Critic:
     """Q_c(s, a): the boosted P(violation) on offline rows plus the on-policy rows so far."""
 
-    def __init__(self, X_off: np.ndarray, y_off: np.ndarray, seed: int) -> None:
+    def __init__(self, X_off: np.ndarray, y_off: np.ndarray, seed: int, bag: int = 1) -> None:
+        if bag < 1:
+            raise ValueError(f"bag must be >= 1 model, got {bag!r}")
         self.X = [X_off.reshape(-1, X_off.shape[-1])]
         self.y = [y_off.reshape(-1)]
-        self.seed = seed
+        self.seed, self.bag = seed, bag
         self.model = None
 
     def add(self, X: np.ndarray, y: np.ndarray) -> None:
@@ -157,8 +160,14 @@ class Critic:
         return int(sum(len(y) for y in self.y))
 
     def fit(self) -> None:
-        self.model = make_model(self.seed)
-        self.model.fit(np.concatenate(self.X), np.concatenate(self.y))
+        """One boosted model (random_state ``seed``), or with ``bag`` > 1 the mean of ``bag`` of
+        them (random_state 10 ``seed`` + j): averaging the members' noise takes away some of the
+        risk underestimates a greedy policy would otherwise seek out (the optimizer's curse)."""
+        X, y = np.concatenate(self.X), np.concatenate(self.y)
+        if self.bag == 1:
+            self.model = make_model(self.seed).fit(X, y)
+        else:
+            self.model = MeanClassifier([make_model(10 * self.seed + j).fit(X, y) for j in range(self.bag)])
 
     def risks(self, X: np.ndarray) -> np.ndarray:
         """Risk per (seed, grid option) of feature rows ``X`` (seeds x 9 x features)."""
@@ -265,6 +274,7 @@ def train(
     lam0: float = 0.0,
     kappa: float = 0.6,
     refit_every: int = 1,
+    bag: int = 1,
 ) -> tuple[Any, dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
     """Run the loop (module doc); the final critic, the advisor's meta, episode and iteration logs.
     One iteration is a batch of ``batch`` episodes and one multiplier update; the critic is
@@ -295,7 +305,7 @@ def train(
     X_off = features(off_seeds)
     y_off = training_labels(table, off_seeds, grid)
     nominal = nominal_speeds(table, grid, set(off_seeds))  # training seeds only
-    critic = Critic(X_off, y_off, seed)
+    critic = Critic(X_off, y_off, seed, bag)
     critic.fit()
     pid = PID(kp, ki, kd, limit) if controller == "pid" else LogIntegral(lam0, kappa, limit)
     rng = np.random.default_rng(seed)
@@ -392,6 +402,7 @@ def train(
         if controller == "pid"
         else {"lam0": lam0, "kappa": kappa, "batch": batch},
         "refit_every": refit_every,
+        "critic_bag": bag,
         "iterations": len(iters),
         "episodes": len(episodes),
         "env_steps": used,
@@ -424,6 +435,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--level", type=int, default=1, choices=LEVELS, help="SpeedAdvisory-v1's level")
     p.add_argument("--batch", type=int, default=400, help="episodes per iteration (one multiplier update)")
     p.add_argument("--refit-every", type=int, default=1, help="iterations per critic refit")
+    p.add_argument("--bag", type=int, default=1, help="boosted models averaged in the critic")
     p.add_argument("--controller", choices=CONTROLLERS, default="pid", help="the multiplier's update")
     p.add_argument("--kp", type=float, default=100.0, help="PID: proportional gain")
     p.add_argument("--ki", type=float, default=120.0, help="PID: integral gain")
@@ -465,6 +477,7 @@ def main(argv: list[str] | None = None) -> int:
         lam0=a.lam0,
         kappa=a.kappa,
         refit_every=a.refit_every,
+        bag=a.bag,
     )
     model_path = a.out / "advisor.joblib"
     joblib.dump(model, model_path)

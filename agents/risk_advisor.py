@@ -114,6 +114,19 @@ def make_model(seed: int = 0):
     return HistGradientBoostingClassifier(**{**GBM_PARAMS, "random_state": int(seed)})
 
 
+class MeanClassifier:
+    """The mean P(violation) of several fitted classifiers (a bagged critic: the members differ in
+    their ``random_state``, hence in the early-stopping split), with their ``predict_proba``."""
+
+    def __init__(self, models: list[Any]) -> None:
+        if not models:
+            raise ValueError("MeanClassifier needs at least one fitted model")
+        self.models = list(models)
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        return np.mean([m.predict_proba(X) for m in self.models], axis=0)
+
+
 def fit_predict(make, X: np.ndarray, y: np.ndarray, Xp: np.ndarray):
     """Fit ``make()`` on the option rows of ``X`` (seeds x options x features), labels ``y``
     (seeds x options); the fitted model and its risk per option of ``Xp``."""

@@ -41,6 +41,7 @@ from agents.risk_advisor import (  # noqa: E402
     GBM_PARAMS,
     N_SPEEDS,
     TRAIN_SEEDS,
+    MeanClassifier,
     choose,
     option_features,
     training_labels,
@@ -62,16 +63,6 @@ MONOTONE = {
 }
 
 
-class Mean:
-    """Mean P(violation) of several fitted classifiers."""
-
-    def __init__(self, models):
-        self.models = models
-
-    def predict_proba(self, X):
-        return np.mean([m.predict_proba(X) for m in self.models], axis=0)
-
-
 def fit(X, y, seed: int, variant: str):
     from sklearn.ensemble import HistGradientBoostingClassifier
 
@@ -81,7 +72,7 @@ def fit(X, y, seed: int, variant: str):
     for s in seeds:
         m = HistGradientBoostingClassifier(**{**GBM_PARAMS, "random_state": s}, monotonic_cst=cst)
         models.append(m.fit(X, y))
-    return Mean(models)
+    return MeanClassifier(models)
 
 
 def main() -> None:
