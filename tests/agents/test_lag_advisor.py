@@ -34,7 +34,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 pytest.importorskip("sklearn")
 
-from agents.lag_advisor import PID, LogIntegral, settle  # noqa: E402
+from agents.lag_advisor import PID, Critic, LogIntegral, settle  # noqa: E402
 
 L = 0.0075
 
@@ -116,6 +116,25 @@ def test_log_integral_refuses_a_zero_start() -> None:
         LogIntegral(lam0=0.0, kappa=0.6, limit=L)
     with pytest.raises(ValueError, match="kappa"):
         LogIntegral(lam0=10.0, kappa=0.0, limit=L)
+
+
+def test_a_bagged_critic_is_the_mean_of_its_members() -> None:
+    from agents.risk_advisor import MeanClassifier, make_model
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(600, 9, 3))
+    y = (rng.random((600, 9)) < 1 / (1 + np.exp(-3 * X[..., 0] - 2))).astype(int)
+    c = Critic(X, y, seed=2, bag=3)
+    c.fit()
+    assert isinstance(c.model, MeanClassifier) and len(c.model.models) == 3
+    members = [make_model(20 + j).fit(X.reshape(-1, 3), y.reshape(-1)) for j in range(3)]
+    want = np.mean([m.predict_proba(X[:5].reshape(-1, 3))[:, 1] for m in members], axis=0)
+    np.testing.assert_allclose(c.risks(X[:5]).reshape(-1), want, rtol=0, atol=0)
+    single = Critic(X, y, seed=2)
+    single.fit()
+    assert not isinstance(single.model, MeanClassifier)
+    with pytest.raises(ValueError, match="bag"):
+        Critic(X, y, seed=2, bag=0)
 
 
 def test_settle_counts_the_last_fifth() -> None:
