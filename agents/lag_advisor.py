@@ -223,15 +223,17 @@ def refinal(run: Path, out: Path, target: float, share: float = 0.8) -> dict[str
     lam, k, n = (np.array([float(r[c]) for r in it]) for c in ("lam_used", "violations", "episodes"))
     fin = poisson_multiplier(lam, k, n, target, share)
     meta = json.loads((run / "advisor.json").read_text("utf-8"))
-    meta.update(
-        mu=fin["lam"], lam_final=fin["lam"], final_rule={"rule": "poisson", **fin}, source_run=str(run)
-    )
-    meta["final_rule"]["lam_final_before"] = json.loads((run / "advisor.json").read_text("utf-8"))["mu"]
+    rule = {"rule": "poisson", **fin, "lam_final_before": meta["mu"]}
+    meta.update(mu=fin["lam"], lam_final=fin["lam"], final_rule=rule, source_run=str(run))
     out.mkdir(parents=True, exist_ok=True)
     for f in ("advisor.joblib", "iterations.csv", "summary.json", "train_log.csv.gz", "train.log"):
         if (run / f).is_file():
             shutil.copy(run / f, out / f)
     (out / "advisor.json").write_text(json.dumps(meta, indent=1) + "\n", "utf-8")
+    if (run / "summary.json").is_file():  # the run's summary, with the multiplier the advisor uses
+        summary = json.loads((run / "summary.json").read_text("utf-8"))
+        summary.update(mu=fin["lam"], mu_before=rule["lam_final_before"], final_rule=rule)
+        (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", "utf-8")
     return meta
 
 

@@ -1,10 +1,10 @@
-"""The committed level-1 model, ``agents/models/advisor_v1_level1`` (issue 13, seventh pass).
+"""The committed level-1 model, ``agents/models/advisor_v1_level1`` (issue 13, ninth pass).
 
 * It loads by its folder's path in ``evaluate.py`` (a latched advisor of ``agents/lag_advisor.py``,
   fitted at level 1, its model file's SHA-256 checked on load) and refuses level 2.
 * ``evaluate.py`` on its first held-out seeds, with the episodes replayed from scratch (an
   in-memory outcome table, nothing cached), gives the rows of the committed headline evaluation
-  (``agents/results/v1_lag3/l1_heldout_runs/episodes.csv``, the run ``lag3_l1_0`` that became the
+  (``agents/results/v1_lag3/l9_heldout_runs/episodes.csv``, the run ``lag9_l1_0`` that became the
   model) value for value: the committed table is what this model does.
 """
 
@@ -25,7 +25,7 @@ pytest.importorskip("sklearn")
 
 ENV = "railwind/SpeedAdvisory-v1"
 MODEL = REPO / "agents" / "models" / "advisor_v1_level1"
-HEADLINE = REPO / "agents" / "results" / "v1_lag3" / "l1_heldout_runs" / "episodes.csv"
+HEADLINE = REPO / "agents" / "results" / "v1_lag3" / "l9_heldout_runs" / "episodes.csv"
 COMPARED = ("seed", "violation", "outcome", "steps", "mean_speed_kmh", "trip_time_s", "worst_index")
 
 
@@ -35,6 +35,7 @@ def test_the_committed_model_loads_by_path_at_level_1_only() -> None:
     assert is_advisor_spec(str(MODEL))
     adv = build_policy(str(MODEL), ENV, 1)
     assert adv.meta["method"] == "lagrangian_loop" and adv.meta["level"] == 1 and adv.mu > 0.0
+    assert adv.meta["critic_bag"] == 5 and adv.meta["final_rule"]["rule"] == "poisson"
     with pytest.raises(ValueError, match="fitted at level 1"):
         build_policy(str(MODEL), ENV, 2)
 
@@ -56,7 +57,7 @@ def test_the_committed_model_reproduces_the_headline_rows(tmp_path: Path) -> Non
     with (tmp_path / "ev" / "episodes.csv").open() as f:
         got = list(csv.DictReader(f))
     with HEADLINE.open() as f:
-        ref = {r["seed"]: r for r in csv.DictReader(f) if r["policy"] == "lag3_l1_0"}
+        ref = {r["seed"]: r for r in csv.DictReader(f) if r["policy"] == "lag9_l1_0"}
     assert len(got) == n
     for row in got:
         want = ref[row["seed"]]
