@@ -1,6 +1,7 @@
-"""The seventh and eighth passes' Pareto plots (2,000 held-out paired episodes, seeds
-100000-101999), zoomed on the policies between ~80 and 101 km/h: level 1 (lag3_l1_*, lag8_l1_* and
-the baselines of v1_level1/baselines2000) and level 2 (lag3_l2_* and v1_levels/level2_baselines2000).
+"""The seventh to ninth passes' Pareto plots (2,000 held-out paired episodes, seeds
+100000-101999), zoomed on the policies between ~80 and 101 km/h: level 1, the ninth pass (lag9_l1_*
+and the baselines of v1_level1/baselines2000) and the seventh and eighth (lag3_l1_*, lag8_l1_*), and
+level 2 (lag3_l2_* and v1_levels/level2_baselines2000).
 
     PYTHONPATH=$PWD:$PWD/src python agents/results/v1_lag3/pareto_zoom.py
 """
@@ -23,6 +24,14 @@ FAR = (
     "cwc_m0.3",
     "cwc_m0.4",
 )  # level 2's fast, unsafe margins
+BASE1 = R / "v1_level1" / "baselines2000" / "episodes.csv"
+print(
+    pareto_zoom(
+        [HERE / "l9_heldout_runs" / "episodes.csv", BASE1],
+        REPO / "docs" / "figures" / "agents_v1_level1_s9_pareto.png",
+        "railwind/SpeedAdvisory-v1, level 1, 2,000 held-out paired episodes",
+    )
+)
 print(
     pareto_zoom(
         [HERE / "l1_heldout_runs" / "episodes.csv", HERE / "l8_heldout_runs" / "episodes.csv"]
