@@ -1,4 +1,4 @@
-"""``lag_advisor``: a Lagrangian latched advisor trained in a loop (issue 13, level 1, sixth pass).
+"""``lag_advisor``: a Lagrangian latched advisor trained in a loop (issue 13, levels 1 and 2).
 
 The one-decision (latched) problem of SpeedAdvisory-v1 level 1: at the first observation s of a
 passage the advisor posts one option a, a grid speed 40-120 km/h or the hold, kept for the
@@ -10,8 +10,9 @@ Lagrangian method:
   :mod:`agents.risk_advisor` (same features and hyperparameters; the hold is taken as safe),
   fitted first on the outcome table of training seeds 10000-11999 (every option replayed on the
   seeds where the top speed is not safe, the monotone labels elsewhere: an offline data set, the
-  same one ``risk_advisor`` is fitted on) and **refitted after every iteration on that data plus
-  every on-policy episode collected so far**;
+  same one ``risk_advisor`` is fitted on) and **refitted after every iteration (or every
+  ``refit_every``) on that data plus every on-policy episode collected so far**; with ``--bag N``
+  (the ninth pass) it is the mean of N such models with different random_state;
 * the **policy** is greedy: a = argmax r(a) - lambda * Q_c(s, a) (deterministic: the episodes that
   measure the training cost are the policy that is evaluated, no exploration noise);
 * the **multiplier** lambda is updated once per iteration by a PID controller (Stooke, Achiam and
@@ -30,7 +31,10 @@ Lagrangian method:
 The final policy is the final critic with lambda averaged over the last 20 % of the iterations
 (a Polyak average of the noisy multiplier: arithmetic for the PID, geometric for the log
 controller, whose state is log lambda), saved in ``risk_advisor``'s format
-(``advisor.json`` + ``.joblib``, loaded by ``evaluate.py`` as ``risk:<folder>``). The run's
+(``advisor.json`` + ``.joblib``, loaded by ``evaluate.py`` by the folder's path or as
+``risk:<folder>``). ``--refinal RUN`` (the eighth pass, no training) writes a run's advisor with
+its final lambda from a Poisson regression of the updates' violation counts on log lambda
+(:func:`poisson_multiplier`). The run's
 files: ``train_log.csv`` (per episode: iteration, seed, option, violation, steps, speed, lambda),
 ``iterations.csv`` (per iteration: J_c, lambda, e, I, steps) and ``summary.json`` (the settle
 criterion: the training cost over the last 20 % of the episodes against L +- 20 %; env steps;
@@ -39,11 +43,13 @@ wall and CPU time). Env steps are the on-policy episodes' steps (each episode is
 offline table is not counted in them (it is shared with ``risk_advisor``).
 
 Level 2 (``--level 2``, no forecast) is the same loop on level 2's outcome table and first
-observations: the forecast features are NaN there, which the boosted model takes as missing.
+observations, with a critic fitted without the three forecast features
+(:func:`agents.risk_advisor.level_features`); the advisor records its level and refuses another.
 
     python agents/lag_advisor.py --seed 0 --limit 0.0075 --steps 4e5 --out DIR [--cache DIR]
     python agents/lag_advisor.py --controller log --lam0 1688 --kappa 0.6 --batch 32 --refit-every 12 \
-        --seed 0 --limit 0.0075 --steps 4e5 --out DIR [--level 2]
+        --bag 5 --seed 0 --limit 0.0075 --steps 4e5 --out RUN [--level 2]
+    python agents/lag_advisor.py --refinal RUN --final-target 0.0065 --final-share 0.8 --out DIR
 """
 
 from __future__ import annotations
