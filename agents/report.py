@@ -260,7 +260,9 @@ def pareto_plot(results: list[dict[str, Any]], path: Path, title: str = "") -> P
 ZOOM_LEFT_OUT = ("line_speed", "hold_always", "cwc_m0.8", "cwc_m1")
 
 
-def pareto_zoom(episodes_csv: Path | list[Path], path: Path, title: str, left_out=ZOOM_LEFT_OUT) -> Path:
+def pareto_zoom(
+    episodes_csv: Path | list[Path], path: Path, title: str, left_out: tuple[str, ...] = ZOOM_LEFT_OUT
+) -> Path:
     """:func:`pareto_plot` of an evaluation's ``episodes.csv`` (or of several on the same seeds,
     concatenated: the inputs of a merge) without the policies ``left_out``."""
     import pandas as pd
