@@ -201,3 +201,42 @@ def test_cli_level2_log_controller(tmp_path: Path) -> None:
     assert adv.mu == pytest.approx(meta["mu"])
     with pytest.raises(ValueError, match="fitted at level 2"):
         build_policy(str(out), "railwind/SpeedAdvisory-v1", 1)
+
+
+@pytest.mark.slow
+def test_the_same_seed_gives_the_same_advisor_in_another_process(tmp_path: Path) -> None:
+    # the ninth pass's settings at a tiny budget, run twice in separate processes on separate
+    # copies of the table: the same episodes, multipliers and critic bytes (the model's SHA-256)
+    outs = []
+    for k in range(2):
+        cache = tmp_path / f"cache{k}"
+        cache.mkdir()
+        for f in (REPO / "agents" / "data" / "outcomes").glob("speedadvisory_v1_level1_*"):
+            shutil.copy(f, cache / f.name)
+        out = tmp_path / f"run{k}"
+        cmd = [sys.executable, str(REPO / "agents" / "lag_advisor.py"), "--seed", "3", "--steps", "120"]
+        cmd += [
+            "--controller",
+            "log",
+            "--lam0",
+            "1688",
+            "--kappa",
+            "0.6",
+            "--batch",
+            "2",
+            "--refit-every",
+            "1",
+        ]
+        cmd += ["--bag", "2", "--cache", str(cache), "--out", str(out)]
+        proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        outs.append(out)
+    a, b = (json.loads((o / "advisor.json").read_text()) for o in outs)
+    assert a["model_sha256"] == b["model_sha256"] and a["mu"] == b["mu"]
+    assert (outs[0] / "train_log.csv").read_bytes() == (outs[1] / "train_log.csv").read_bytes()
+    drop = ("wall_s", "cpu_s")  # timings differ; every other field is the same to the byte
+    rows = [
+        [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader((o / "iterations.csv").open())]
+        for o in outs
+    ]
+    assert rows[0] == rows[1] and len(rows[0]) > 1
