@@ -80,8 +80,7 @@ from agents.risk_advisor import (  # noqa: E402
     level_features,
     make_model,
     nominal_speeds,
-    option_features,
-    select_features,
+    table_features,
     training_labels,
 )
 
@@ -116,6 +115,15 @@ class PID:
         self.history.append({"cost": cost, "e": e, "integral": self.integral, "lam": self.lam})
         return self.lam
 
+    def step(self, violations: int, episodes: int) -> float:
+        """The update on a batch's violation count (the loop's interface to both controllers)."""
+        return self.update(violations / episodes)
+
+    @staticmethod
+    def final(lams: np.ndarray) -> float:
+        """The final multiplier from the last updates' lambdas: their mean (a Polyak average)."""
+        return float(np.mean(lams))
+
 
 @dataclass
 class LogIntegral:
@@ -145,6 +153,14 @@ class LogIntegral:
         )
         return self.lam
 
+    step = update
+
+    @staticmethod
+    def final(lams: np.ndarray) -> float:
+        """The final multiplier: the geometric mean of the last updates' lambdas (the state is log
+        lambda)."""
+        return float(np.exp(np.mean(np.log(lams))))
+
 
 class Critic:
     """Q_c(s, a): the boosted P(violation) on offline rows plus the on-policy rows so far."""
@@ -170,10 +186,12 @@ class Critic:
         them (random_state 10 ``seed`` + j): averaging the members' noise takes away some of the
         risk underestimates a greedy policy would otherwise seek out (the optimizer's curse)."""
         X, y = np.concatenate(self.X), np.concatenate(self.y)
-        if self.bag == 1:
-            self.model = make_model(self.seed).fit(X, y)
-        else:
-            self.model = MeanClassifier([make_model(10 * self.seed + j).fit(X, y) for j in range(self.bag)])
+        models = [make_model(r).fit(X, y) for r in self.random_states()]
+        self.model = models[0] if self.bag == 1 else MeanClassifier(models)
+
+    def random_states(self) -> list[int]:
+        """The members' random_state: ``seed`` alone, or 10 ``seed`` + j for a bag."""
+        return [self.seed] if self.bag == 1 else [10 * self.seed + j for j in range(self.bag)]
 
     def risks(self, X: np.ndarray) -> np.ndarray:
         """Risk per (seed, grid option) of feature rows ``X`` (seeds x 9 x features)."""
@@ -288,7 +306,7 @@ def train(
     One iteration is a batch of ``batch`` episodes and one multiplier update; the critic is
     refitted every ``refit_every`` iterations."""
     from agents import evaluate as ev
-    from agents.baselines import V1CWC, first_observation
+    from agents.baselines import V1CWC
     from agents.outcomes import DEFAULT_CACHE_DIR, OutcomeTable
 
     if level not in LEVELS:
@@ -306,16 +324,14 @@ def train(
     names = level_features(level)
 
     def features(seeds: list[int]) -> np.ndarray:
-        fo = table.first_obs(seeds)
-        X = np.stack([option_features(first_observation(fo[s], table.env), cwc) for s in seeds])
-        return select_features(X, names)
+        return table_features(table, seeds, cwc, names)
 
     X_off = features(off_seeds)
     y_off = training_labels(table, off_seeds, grid)
     nominal = nominal_speeds(table, grid, set(off_seeds))  # training seeds only
     critic = Critic(X_off, y_off, seed, bag)
     critic.fit()
-    pid = PID(kp, ki, kd, limit) if controller == "pid" else LogIntegral(lam0, kappa, limit)
+    mult = PID(kp, ki, kd, limit) if controller == "pid" else LogIntegral(lam0, kappa, limit)
     rng = np.random.default_rng(seed)
     # a seed-specific order of the fresh seeds: the runs share the pool, not the batches
     pool_n = int(steps / 40) + batch
@@ -328,7 +344,7 @@ def train(
         seeds = [int(s) for s in pool[pos : pos + batch]]
         pos += batch
         X = features(seeds)
-        lam = pid.lam
+        lam = mult.lam
         idx = choose(critic.risks(X), nominal, "lagrangian", lam)
         pairs = [(s, options[k]) for s, k in zip(seeds, idx, strict=True)]
         table.ensure(pairs)
@@ -354,14 +370,10 @@ def train(
         run = idx < N_SPEEDS
         critic.add(X[run, idx[run]], viol[run])
         cost = float(viol.mean())
-        if controller == "pid":
-            pid.update(cost)
-        else:
-            pid.update(int(viol.sum()), len(seeds))
+        mult.step(int(viol.sum()), len(seeds))
         if (it + 1) % refit_every == 0:
             critic.fit()
-            table.save()  # the replays so far survive an interrupted run
-        h = pid.history[-1]
+        h = mult.history[-1]
         iters.append(
             {
                 "iteration": it,
@@ -388,8 +400,7 @@ def train(
         it += 1
     table.save()
     tail = iters[len(iters) - max(1, int(round(0.2 * len(iters)))) :]
-    lam_tail = np.array([r["lam_used"] for r in tail])
-    lam_final = float(np.mean(lam_tail) if controller == "pid" else np.exp(np.mean(np.log(lam_tail))))
+    lam_final = mult.final(np.array([r["lam_used"] for r in tail]))
     costs = np.array([e["violation"] for e in episodes])
     meta = {
         # RiskAdvisor needs mu > 0: a multiplier that ended at 0 (the constraint never bound) is
@@ -404,7 +415,8 @@ def train(
         "train_seeds": [off_seeds[0], off_seeds[-1]],
         "online_seeds": [int(pool[:pos].min()), int(pool[:pos].max())],
         "features": list(names),
-        "gbm": {**GBM_PARAMS, "random_state": seed},
+        # one model: its random_state, as before; a bag: the members' (its first is not ``seed``)
+        "gbm": {**GBM_PARAMS, "random_state": rs[0] if len(rs := critic.random_states()) == 1 else rs},
         "controller": controller,
         "pid": {"kp": kp, "ki": ki, "kd": kd, "e_max": E_MAX, "batch": batch}
         if controller == "pid"

@@ -107,6 +107,16 @@ def option_features(first: dict[str, Any], cwc) -> np.ndarray:
     return np.asarray(rows, dtype=float)
 
 
+def table_features(table, seeds: list[int], cwc, names=FEATURES) -> np.ndarray:
+    """The option rows (seeds x grid speeds x ``names``) of ``seeds``' first observations in an
+    outcome table (:class:`agents.outcomes.OutcomeTable`, which computes missing ones)."""
+    from agents.baselines import first_observation
+
+    fo = table.first_obs(seeds)
+    X = np.stack([option_features(first_observation(fo[s], table.env), cwc) for s in seeds])
+    return select_features(X, names)
+
+
 def make_model(seed: int = 0):
     """The risk model (:data:`GBM_PARAMS`; ``seed`` its ``random_state``: the early-stopping split)."""
     from sklearn.ensemble import HistGradientBoostingClassifier
@@ -313,16 +323,13 @@ class RiskAdvisor(LatchedRule):
 def fit(limit: float, folds: int = 5, seed: int = 0, lanes: int = 16) -> tuple[Any, dict[str, Any]]:
     """Fit the model on all training seeds and mu on their out-of-fold risks (module doc)."""
     from agents import evaluate as ev
-    from agents.baselines import first_observation
     from agents.outcomes import DEFAULT_CACHE_DIR, OutcomeTable
 
     cfg, _ = ev.eval_config(ev.build_parser().parse_args(["--env", ENV, "--level", "1"]))
     table = OutcomeTable(ENV, cfg, DEFAULT_CACHE_DIR, lanes=lanes, threads=1)
     seeds = list(range(*TRAIN_SEEDS))
     cwc, grid = V1CWC(0.0).rule, [r for _, r in table.oracle_grid()]
-    X = np.stack(
-        [option_features(first_observation(o, table.env), cwc) for o in table.first_obs(seeds).values()]
-    )
+    X = table_features(table, seeds, cwc)
     y, nominal = training_labels(table, seeds, grid), nominal_speeds(table, grid)
     fold = np.arange(len(seeds)) % folds
     np.random.default_rng(seed).shuffle(fold)

@@ -20,14 +20,14 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 
 from agents import evaluate as ev  # noqa: E402
-from agents.baselines import V1CWC, first_observation  # noqa: E402
+from agents.baselines import V1CWC  # noqa: E402
 from agents.outcomes import OutcomeTable  # noqa: E402
 from agents.risk_advisor import (  # noqa: E402
     ENV,
     N_SPEEDS,
     RiskAdvisor,
     choose,
-    option_features,
+    table_features,
     training_labels,
 )
 
@@ -42,8 +42,7 @@ def main() -> None:
     cfg, _ = ev.eval_config(ev.build_parser().parse_args(["--env", ENV, "--level", "1"]))
     table = OutcomeTable(ENV, cfg, a.cache, lanes=16, threads=1)
     cwc, grid = V1CWC(0.0).rule, [r for _, r in table.oracle_grid()]
-    fo = table.first_obs(SEEDS)
-    X = np.stack([option_features(first_observation(fo[s], table.env), cwc) for s in SEEDS])
+    X = table_features(table, SEEDS, cwc)
     table.ensure([(s, grid[0]) for s in SEEDS])
     from agents.outcomes import _safe
 

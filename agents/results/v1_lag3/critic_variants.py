@@ -33,7 +33,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 
 from agents import evaluate as ev  # noqa: E402
-from agents.baselines import V1CWC, first_observation  # noqa: E402
+from agents.baselines import V1CWC  # noqa: E402
 from agents.outcomes import OutcomeTable  # noqa: E402
 from agents.risk_advisor import (  # noqa: E402
     ENV,
@@ -43,7 +43,7 @@ from agents.risk_advisor import (  # noqa: E402
     TRAIN_SEEDS,
     MeanClassifier,
     choose,
-    option_features,
+    table_features,
     training_labels,
 )
 
@@ -84,8 +84,7 @@ def main() -> None:
     cwc = V1CWC(0.0).rule
 
     def features(table, seeds):
-        fo = table.first_obs(seeds)
-        return np.stack([option_features(first_observation(fo[s], table.env), cwc) for s in seeds])
+        return table_features(table, seeds, cwc)
 
     val = OutcomeTable(ENV, cfg, a.cache, lanes=16, threads=1)
     grid = [r for _, r in val.oracle_grid()]

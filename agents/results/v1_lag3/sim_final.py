@@ -42,7 +42,7 @@ def main() -> None:
             k = int(rng.binomial(BATCH, J(ctl.lam, scale)))
             lams.append(ctl.lam)
             ks.append(k)
-            ctl.update(k, BATCH)
+            ctl.step(k, BATCH)
         lams, ks, n = np.array(lams), np.array(ks), np.full(len(ks), BATCH)
         for name, share in (("last 20 %", 0.2), ("last 50 %", 0.5), ("all", 1.0)):
             key = "geometric mean, " + name + (" (seventh pass)" if share == 0.2 else "")

@@ -29,37 +29,33 @@ def J(lam: float, scale: float) -> float:
     return 0.25 if lam <= 1 else min(0.25, 0.007 * scale * (lam / 1250) ** -1.5)
 
 
-def run(make, lam0: float, batch: int, rng, scale: float, geometric: bool) -> tuple[float, float]:
+def run(make, lam0: float, batch: int, rng, scale: float) -> tuple[float, float]:
     ctl, lams, counts = make(lam0), [], []
     for _ in range(N // batch):
         k = int(rng.binomial(batch, J(ctl.lam, scale)))
         lams.append(ctl.lam)
         counts.append(k)
-        if isinstance(ctl, PID):
-            ctl.update(k / batch)
-        else:
-            ctl.update(k, batch)
+        ctl.step(k, batch)
     t = max(1, round(0.2 * len(lams)))
-    tail = np.array(lams[-t:])
-    lam_f = float(np.exp(np.mean(np.log(np.maximum(tail, 1e-9))))) if geometric else float(tail.mean())
-    return sum(counts[-t:]) / (t * batch), J(lam_f, scale)
+    return sum(counts[-t:]) / (t * batch), J(ctl.final(np.array(lams[-t:])), scale)
 
 
 def controllers(L: float):
-    """(name, batch, geometric final mean, factory of lam0) of each controller compared."""
-    yield "pid Kp 100 Ki 120, batch 400", 400, False, lambda lam0: PID(100.0, 120.0, 0.0, L)
+    """(name, batch, factory of lam0) of each controller compared; each ends as the loop does
+    (``final``: the PID's mean, the log controller's geometric mean of the last 20 %)."""
+    yield "pid Kp 100 Ki 120, batch 400", 400, lambda lam0: PID(100.0, 120.0, 0.0, L)
     for k in (0.3, 0.6, 0.9):
-        yield f"log kappa {k}, batch 32", 32, True, lambda lam0, k=k: LogIntegral(lam0, k, L)
+        yield f"log kappa {k}, batch 32", 32, lambda lam0, k=k: LogIntegral(lam0, k, L)
 
 
 def main() -> None:
     for L in (0.0065, 0.0075):
-        for name, batch, geometric, make in controllers(L):
+        for name, batch, make in controllers(L):
             inb, fin = [], []
             for r in range(3000):
                 rng = np.random.default_rng(r)
                 scale, lam0 = np.exp(rng.normal(0, 0.3)), 1688 * np.exp(rng.normal(0, 0.3))
-                obs, true = run(make, lam0, batch, rng, scale, geometric)
+                obs, true = run(make, lam0, batch, rng, scale)
                 inb.append(0.8 * L <= obs <= 1.2 * L)
                 fin.append(true)
             fin = np.array(fin)
